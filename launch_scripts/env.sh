@@ -11,7 +11,7 @@ if [ -z "${FOUNTAIN_NO_BOOTSTRAP:-}" ]; then
   "$_fountain_root/launch_scripts/bootstrap" || return 1 2>/dev/null || exit 1
 fi
 
-_fountain_venv="$_fountain_root/.venv"
+_fountain_venv="${FOUNTAIN_VENV:-$_fountain_root/.venv}"
 _fountain_prefix="$_fountain_root/install"
 _fountain_py="python3.11"
 
