@@ -1,0 +1,342 @@
+"""Water-surface reconstruction: particle positions [m] -> a closed triangle mesh [m].
+
+Method (no ROS, no Rerun; the bridge node calls ``reconstruct_surface`` at its own rate):
+
+1. Spray: particles are binned into cubic cells one kernel radius wide; cells that touch (26-neighbours)
+   form a cluster. Every pair of particles closer than the kernel radius lands in the same or in
+   touching cells, so two particles whose kernels overlap are always in one cluster. Clusters of fewer
+   than ``surface.min_cluster`` particles are spray: left out of the surface (they stay visible as points).
+2. Field: each remaining particle is splatted into a normalised colour field on a grid of cell
+   spacing / ``surface.resolution``, covering only the water's bounding box plus one kernel radius:
+   phi(x) = sum_j k(|x - x_j| / R) / n0, with the kernel k(s) = max(0, 1 - s^2)^3 of
+   Zhu & Bridson (2005, "Animating sand as a fluid", sec. 6.1), R = ``surface.smoothing`` x spacing,
+   and n0 the same sum over a full cubic lattice of the particle spacing. So phi = 1 inside water at
+   rest spacing, 0 far away, and about 1/2 on a flat free surface (the colour field of
+   Mueller et al. 2003, normalised to the rest number density).
+3. Mesh: the iso-surface phi = ``surface.iso`` is extracted with marching cubes (Lewiner et al. 2003,
+   ``skimage.measure.marching_cubes``), block by block over the blocks that particles touch, so the
+   empty parts of a tall bounding box (jets) cost nothing. Vertices are identified by their grid edge,
+   which welds the blocks into one watertight mesh; each vertex is then placed on its edge by linear
+   interpolation of the global field, and its normal is -grad phi (central differences at the two
+   edge ends, interpolated the same way): smooth and pointing out of the water.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+import numpy as np
+from numba import njit
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from skimage.measure import marching_cubes
+
+from fountain_sim.settings import Setting, SettingGroup
+
+SURFACE_SETTINGS = (
+    Setting("surface.resolution", "float", 2.0, "grid cells per particle spacing (cell = spacing / this)",
+            minimum=0.5, maximum=8.0),
+    Setting("surface.iso", "float", 0.5, "iso level as a fraction of the rest particle density "
+            "(0.5: a flat surface lies half a spacing above the top particle layer)",
+            minimum=0.05, maximum=0.95),
+    Setting("surface.smoothing", "float", 2.0, "kernel radius in particle spacings", minimum=1.0, maximum=4.0),
+    Setting("surface.min_cluster", "int", 20, "smaller particle clusters are spray, drawn as points only",
+            minimum=1, maximum=1_000_000_000),
+)
+_GROUP = SettingGroup(SURFACE_SETTINGS)
+
+#: Marching cubes runs on cubes of BLOCK^3 cells at a time (a 33^3 float32 copy, 144 kB).
+BLOCK = 32
+#: Refuse grids above this many points (the field is allocated lazily, but indices must stay sane).
+MAX_GRID_POINTS = 2_000_000_000
+
+
+@dataclass(frozen=True)
+class SurfaceSettings:
+    """The values of ``SURFACE_SETTINGS``, validated by their declarations (bad values raise SettingError)."""
+
+    resolution: float = _GROUP.get("surface.resolution").default
+    iso: float = _GROUP.get("surface.iso").default
+    smoothing: float = _GROUP.get("surface.smoothing").default
+    min_cluster: int = _GROUP.get("surface.min_cluster").default
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, _GROUP.validate(f"surface.{f.name}", getattr(self, f.name)))
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> "SurfaceSettings":
+        """From ``{'surface.iso': 0.5, ...}`` (e.g. ROS parameters); missing keys keep their defaults."""
+        kwargs = {}
+        for key, value in values.items():
+            _GROUP.get(key)  # unknown key -> SettingError with a suggestion
+            kwargs[key.removeprefix("surface.")] = value
+        return cls(**kwargs)
+
+
+@dataclass(frozen=True)
+class SurfaceMesh:
+    """A closed, outward-oriented triangle mesh of the water (counter-clockwise seen from outside).
+
+    vertices (V,3) float32 [m]; triangles (T,3) uint32; normals (V,3) float32 unit, outward;
+    water (N,) bool: which input particles belong to a water body (the rest is spray);
+    grid_shape: field grid points per axis; cell_size [m]; stage_s: wall seconds per stage.
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    normals: np.ndarray
+    water: np.ndarray
+    grid_shape: tuple
+    cell_size: float
+    stage_s: dict
+
+    def volume(self) -> float:
+        """Enclosed volume [m^3] by the divergence theorem: sum over triangles of v0 . (v1 x v2) / 6."""
+        v = self.vertices.astype(np.float64)
+        a, b, c = v[self.triangles[:, 0]], v[self.triangles[:, 1]], v[self.triangles[:, 2]]
+        return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+    def is_closed(self) -> bool:
+        """True if every edge is shared by exactly two triangles, traversed once in each direction."""
+        t = self.triangles.astype(np.int64)
+        directed = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+        n = max(int(t.max()) + 1, 1)
+        forward = directed[:, 0] * n + directed[:, 1]
+        backward = directed[:, 1] * n + directed[:, 0]
+        forward.sort()
+        backward.sort()
+        once = forward.size == np.unique(forward).size
+        return bool(once and np.array_equal(forward, backward))
+
+
+def water_mask(positions: np.ndarray, radius: float, min_cluster: int) -> np.ndarray:
+    """(N,) bool: True for particles in clusters of at least ``min_cluster`` particles.
+
+    Cells of ``radius`` [m]; occupied cells that touch (26-connectivity) are one cluster. Only the
+    occupied cells are stored (sorted keys + connected components), so far-flung spray costs no memory.
+    """
+    n = positions.shape[0]
+    if n == 0:
+        return np.zeros(0, bool)
+    cells = np.floor((positions - positions.min(axis=0)) / radius).astype(np.int64) + 1  # +1: no wrap-around
+    dims = cells.max(axis=0) + 2
+    if float(np.prod(dims.astype(np.float64))) > 2.0 ** 62:
+        raise ValueError(f"positions: the particles span {dims} cells of {radius:g} m; coordinates are broken")
+    keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    occupied, cell_of, count = np.unique(keys, return_inverse=True, return_counts=True)
+    rows, cols = [np.arange(occupied.size)], [np.arange(occupied.size)]
+    for dx, dy, dz in _FORWARD_NEIGHBOURS:
+        target = occupied + (dx * dims[1] + dy) * dims[2] + dz
+        at = np.minimum(np.searchsorted(occupied, target), occupied.size - 1)
+        hit = occupied[at] == target
+        rows.append(np.nonzero(hit)[0])
+        cols.append(at[hit])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    graph = coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(occupied.size, occupied.size))
+    _, label = connected_components(graph, directed=False)
+    particles_per_cluster = np.bincount(label, weights=count)
+    return particles_per_cluster[label[cell_of]] >= min_cluster
+
+
+# Half of the 26 neighbour offsets (the other half is the same edges reversed).
+_FORWARD_NEIGHBOURS = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
+                       if (dx, dy, dz) > (0, 0, 0)]
+
+
+def rest_kernel_sum(smoothing: float) -> float:
+    """n0 = sum of k(r / R) over a full cubic lattice of unit spacing, R = ``smoothing`` spacings."""
+    m = int(math.ceil(smoothing))
+    ax = np.arange(-m, m + 1, dtype=np.float64)
+    x, y, z = np.meshgrid(ax, ax, ax, indexing="ij")
+    q = np.maximum(1.0 - (x * x + y * y + z * z) / smoothing ** 2, 0.0)
+    return float((q ** 3).sum())
+
+
+def reconstruct_surface(positions: np.ndarray, particle_spacing: float,
+                        settings: SurfaceSettings | None = None) -> SurfaceMesh | None:
+    """The water surface of ``positions`` (N,3) [m] for particles ``particle_spacing`` [m] apart.
+
+    Returns None when there is nothing to mesh: no particles, only spray, or no point above the iso level.
+    Non-finite positions are ignored (treated as spray).
+    """
+    settings = settings or SurfaceSettings()
+    positions = np.asarray(positions)
+    if positions.ndim != 2 or positions.shape[1] != 3 or not np.issubdtype(positions.dtype, np.number):
+        raise ValueError(f"positions: expected an (N, 3) array of numbers, got shape {positions.shape} "
+                         f"of {positions.dtype}")
+    if isinstance(particle_spacing, bool) or not isinstance(particle_spacing, (int, float, np.number)) \
+            or not math.isfinite(particle_spacing) or particle_spacing <= 0:
+        raise ValueError(f"particle_spacing: expected a finite number > 0 [m], got {particle_spacing!r}")
+    spacing = float(particle_spacing)
+    radius = settings.smoothing * spacing
+    cell = spacing / settings.resolution
+    stage = {}
+
+    t0 = time.perf_counter()
+    points = positions.astype(np.float64)
+    water = np.zeros(points.shape[0], bool)
+    finite = np.isfinite(points).all(axis=1)
+    water[finite] = water_mask(points[finite], radius, settings.min_cluster)
+    points = points[water]
+    stage["clusters"] = time.perf_counter() - t0
+    if points.shape[0] == 0:
+        return None
+
+    t0 = time.perf_counter()
+    margin = radius + cell  # the outermost grid points are out of every kernel: phi = 0 there
+    origin = points.min(axis=0) - margin
+    shape = np.floor((points.max(axis=0) + margin - origin) / cell).astype(np.int64) + 2
+    if float(np.prod(shape.astype(np.float64))) > MAX_GRID_POINTS:
+        raise ValueError(f"surface.resolution: a grid of {tuple(shape)} points is too large "
+                         f"(at most {MAX_GRID_POINTS:.0e}); lower surface.resolution")
+    field = np.zeros(tuple(shape), np.float32)  # calloc: only the pages the splat touches are allocated
+    active = np.zeros(tuple((shape - 2) // BLOCK + 1), np.bool_)
+    _splat(points, origin, cell, radius, field, active, BLOCK)
+    level = settings.iso * rest_kernel_sum(settings.smoothing)
+    nudge = 1e-3 * level
+    stage["splat"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    keys, triangles = _march_blocks(field, active, level, nudge)
+    stage["march"] = time.perf_counter() - t0
+    if triangles.shape[0] == 0:
+        return None
+
+    t0 = time.perf_counter()
+    edges, vertex_of = np.unique(keys, return_inverse=True)
+    vertices, normals = _place_vertices(edges, field, level, nudge)
+    vertices = (origin + cell * vertices).astype(np.float32)
+    triangles = vertex_of.reshape(-1)[triangles].astype(np.uint32)
+    stage["weld"] = time.perf_counter() - t0
+    return SurfaceMesh(vertices, triangles, normals.astype(np.float32), water, tuple(int(s) for s in shape),
+                       cell, stage)
+
+
+@njit(cache=True)
+def _splat(points, origin, cell, radius, field, active, block):
+    """field[i,j,k] += (1 - r^2/R^2)^3 for every grid point within R of each particle (Zhu & Bridson 2005);
+    marks active[b] for every marching-cubes block holding a cube with a corner in some particle's support."""
+    nx, ny, nz = field.shape
+    reach = radius / cell  # [cells]
+    wz = np.empty(int(2.0 * reach) + 3)  # (dz / R)^2 along the particle's column
+    for p in range(points.shape[0]):
+        gx = (points[p, 0] - origin[0]) / cell
+        gy = (points[p, 1] - origin[1]) / cell
+        gz = (points[p, 2] - origin[2]) / cell
+        x0, x1 = max(int(math.ceil(gx - reach)), 0), min(int(math.floor(gx + reach)), nx - 1)
+        y0, y1 = max(int(math.ceil(gy - reach)), 0), min(int(math.floor(gy + reach)), ny - 1)
+        z0, z1 = max(int(math.ceil(gz - reach)), 0), min(int(math.floor(gz + reach)), nz - 1)
+        for k in range(z0, z1 + 1):
+            wz[k - z0] = ((k - gz) / reach) ** 2
+        for i in range(x0, x1 + 1):
+            wx = ((i - gx) / reach) ** 2
+            for j in range(y0, y1 + 1):
+                rest = 1.0 - wx - ((j - gy) / reach) ** 2
+                if rest <= 0.0:
+                    continue
+                row = field[i, j]
+                for k in range(z0, z1 + 1):
+                    q = rest - wz[k - z0]
+                    if q > 0.0:
+                        row[k] += q * q * q
+        # A cube (lower corner c) has a corner in the support if c in [lo - 1, hi] on every axis.
+        for bi in range(max(x0 - 1, 0) // block, min(x1 // block, active.shape[0] - 1) + 1):
+            for bj in range(max(y0 - 1, 0) // block, min(y1 // block, active.shape[1] - 1) + 1):
+                for bk in range(max(z0 - 1, 0) // block, min(z1 // block, active.shape[2] - 1) + 1):
+                    active[bi, bj, bk] = True
+
+
+def _nudged(values: np.ndarray, level: float, nudge: float) -> np.ndarray:
+    """Move values within ``nudge`` of ``level`` to level +- nudge (same side): no vertex then falls
+    within ~1e-4 cells of a grid point, so every vertex names exactly one grid edge."""
+    near = np.abs(values - level) < nudge
+    if near.any():
+        values = values.copy()
+        values[near] = np.where(values[near] >= level, level + nudge, level - nudge)
+    return values
+
+
+def _march_blocks(field: np.ndarray, active: np.ndarray, level: float, nudge: float):
+    """Marching cubes over each active block (its cubes only, so every cube is meshed once).
+
+    Returns, per output vertex, the key of its grid edge ((i*ny + j)*nz + k)*3 + axis, and the
+    triangles (T,3) as indices into those keys, wound counter-clockwise seen from outside.
+    """
+    nx, ny, nz = field.shape
+    keys, triangles, count = [], [], 0
+    for bi, bj, bk in np.argwhere(active):
+        lo = np.array([bi, bj, bk]) * BLOCK
+        hi = np.minimum(lo + BLOCK + 1, field.shape)
+        sub = field[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+        if np.min(sub.shape) < 2 or sub.max() <= level or sub.min() >= level:
+            continue
+        sub = _nudged(np.ascontiguousarray(sub), level, nudge)
+        # 'ascent' keeps the raw Lewiner winding, which is counter-clockwise outside for a field
+        # that is larger inside (checked by the positive volume in tests/test_surface.py).
+        verts, faces, _, _ = marching_cubes(sub, level, gradient_direction="ascent")
+        axis = np.argmax(np.abs(verts - np.round(verts)), axis=1)
+        start = np.round(verts).astype(np.int64)
+        rows = np.arange(verts.shape[0])
+        start[rows, axis] = np.floor(verts[rows, axis]).astype(np.int64)
+        start += lo
+        keys.append(((start[:, 0] * ny + start[:, 1]) * nz + start[:, 2]) * 3 + axis)
+        triangles.append(faces + count)
+        count += verts.shape[0]
+    if not keys:
+        return np.zeros(0, np.int64), np.zeros((0, 3), np.int64)
+    return np.concatenate(keys), np.concatenate(triangles)
+
+
+@njit(cache=True)
+def _place_vertices(edges, field, level, nudge):
+    """Grid-index positions (V,3) of the vertices on ``edges`` and their unit outward normals -grad(phi):
+    linear interpolation along the edge, of the values and of the central-difference gradients at its ends."""
+    nx, ny, nz = field.shape
+    positions = np.empty((edges.shape[0], 3))
+    normals = np.empty((edges.shape[0], 3))
+    start = np.empty(3, np.int64)
+    end = np.empty(3, np.int64)
+    for v in range(edges.shape[0]):
+        axis = edges[v] % 3
+        flat = edges[v] // 3
+        start[0], start[1], start[2] = flat // (ny * nz), (flat // nz) % ny, flat % nz
+        end[:] = start
+        end[axis] += 1
+        f0 = _nudge(field[start[0], start[1], start[2]], level, nudge)
+        f1 = _nudge(field[end[0], end[1], end[2]], level, nudge)
+        t = (level - f0) / (f1 - f0)
+        length = 0.0
+        for a in range(3):
+            positions[v, a] = start[a] + (t if a == axis else 0.0)
+            g = ((1.0 - t) * _difference(field, start[0], start[1], start[2], a)
+                 + t * _difference(field, end[0], end[1], end[2], a))
+            normals[v, a] = -g
+            length += g * g
+        length = max(math.sqrt(length), 1e-30)
+        for a in range(3):
+            normals[v, a] /= length
+    return positions, normals
+
+
+@njit(cache=True, inline="always")
+def _nudge(value, level, nudge):
+    """The scalar form of ``_nudged``."""
+    if abs(value - level) < nudge:
+        return level + nudge if value >= level else level - nudge
+    return value
+
+
+@njit(cache=True, inline="always")
+def _difference(field, i, j, k, a):
+    """Central difference of ``field`` along axis ``a`` at grid point (i, j, k), one-sided at the border."""
+    n = field.shape[a]
+    c = (i, j, k)[a]
+    lo, hi = max(c - 1, 0), min(c + 1, n - 1)
+    if a == 0:
+        return (field[hi, j, k] - field[lo, j, k]) / (hi - lo)
+    if a == 1:
+        return (field[i, hi, k] - field[i, lo, k]) / (hi - lo)
+    return (field[i, j, hi] - field[i, j, lo]) / (hi - lo)
