@@ -1,0 +1,111 @@
+"""Neighbour lists and density by summation, in one pass, shared by every solver and effect.
+
+The grid gives candidates (27 cells, about 7x more than real neighbours at a support of two
+spacings); this pass keeps the real ones in fixed-width per-particle lists, so every later pass of
+the step (pressure, viscosity, solver iterations) loops over about 30 neighbours instead of about
+200 candidates. Positions do not move between this pass and integration, so the lists stay exact.
+
+rho_i = sum_j m_j W_ij (self included) + sum_b psi_b W_ib  (Akinci et al. 2012, eq. 6).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .grid import row_span
+from .kernels import kernel_w
+
+
+@njit(cache=True, parallel=True)
+def _density_and_lists(pos, mass, n, cell, cell_start, dims, h, kind, bpos, bpsi, bstart,
+                       nbr, nbr_count, wnbr, wnbr_count, out):
+    """Fill density out[:n] and the lists. Counts are the true neighbour counts; where one exceeds the
+    list width only the first ``width`` were stored, and the caller widens the lists and calls again."""
+    has_walls = bpos.shape[0] > 0
+    width = nbr.shape[1]
+    wwidth = wnbr.shape[1]
+    for i in prange(n):
+        c = cell[i]
+        cx = c % dims[0]
+        cy = (c // dims[0]) % dims[1]
+        cz = c // (dims[0] * dims[1])
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        rho = 0.0
+        k = 0
+        kw = 0
+        for dz in range(-1, 2):
+            z = cz + dz
+            if z < 0 or z >= dims[2]:
+                continue
+            for dy in range(-1, 2):
+                y = cy + dy
+                if y < 0 or y >= dims[1]:
+                    continue
+                s, e = row_span(cell_start, dims, cx, y, z)
+                for j in range(s, e):
+                    d0 = xi - pos[j, 0]
+                    d1 = yi - pos[j, 1]
+                    d2 = zi - pos[j, 2]
+                    r2 = d0 * d0 + d1 * d1 + d2 * d2
+                    if r2 < h * h:
+                        rho += mass[j] * kernel_w(math.sqrt(r2), h, kind)
+                        if j != i:
+                            if k < width:
+                                nbr[i, k] = j
+                            k += 1
+                if has_walls:
+                    s, e = row_span(bstart, dims, cx, y, z)
+                    for j in range(s, e):
+                        d0 = xi - bpos[j, 0]
+                        d1 = yi - bpos[j, 1]
+                        d2 = zi - bpos[j, 2]
+                        r2 = d0 * d0 + d1 * d1 + d2 * d2
+                        if r2 < h * h:
+                            rho += bpsi[j] * kernel_w(math.sqrt(r2), h, kind)
+                            if kw < wwidth:
+                                wnbr[i, kw] = j
+                            kw += 1
+        out[i] = rho
+        nbr_count[i] = k
+        wnbr_count[i] = kw
+
+
+class NeighbourLists:
+    """Per-particle fluid and wall neighbour rows of the current step (``nbr[i, :nbr_count[i]]``)."""
+
+    def __init__(self, capacity: int, support_factor: float):
+        expected = 4.0 / 3.0 * math.pi * support_factor ** 3  # neighbours at rest density
+        self.width = int(math.ceil(1.6 * expected)) + 8
+        self.wall_width = self.width
+        self.capacity = 0
+        self.nbr = np.zeros((0, self.width), dtype=np.int32)
+        self.reserve(capacity)
+
+    def reserve(self, capacity: int) -> None:
+        if capacity > self.capacity:
+            self.capacity = capacity
+            self._alloc()
+
+    def _alloc(self) -> None:
+        self.nbr = np.zeros((self.capacity, self.width), dtype=np.int32)
+        self.count = np.zeros(self.capacity, dtype=np.int32)
+        self.wall_nbr = np.zeros((self.capacity, self.wall_width), dtype=np.int32)
+        self.wall_count = np.zeros(self.capacity, dtype=np.int32)
+
+    def density(self, pos, mass, n, grid, walls, h, kind, out) -> None:
+        """Summation density into out[:n] and the lists, widening them (rarely) when a particle has more
+        neighbours than fit."""
+        self.reserve(n)
+        while True:
+            _density_and_lists(pos, mass, n, grid.cell, grid.cell_start, grid.dims, h, kind, walls.position,
+                               walls.psi, walls.grid.cell_start, self.nbr, self.count, self.wall_nbr,
+                               self.wall_count, out)
+            worst = int(self.count[:n].max()) if n else 0
+            wworst = int(self.wall_count[:n].max()) if n else 0
+            if worst <= self.width and wworst <= self.wall_width:
+                return
+            self.width = max(self.width, int(worst * 1.25) + 1)
+            self.wall_width = max(self.wall_width, int(wworst * 1.25) + 1)
+            self._alloc()

@@ -1,0 +1,192 @@
+"""Non-pressure effects behind one interface (like SPlisHSPlasH's non-pressure force models, or
+PySPH's equations). A scene lists the effects it wants; the step is assembled once from that list,
+so an effect that is not listed costs nothing: its kernels are never launched.
+
+An effect declares its ``SETTINGS``, whether it ``needs_neighbours`` (then the simulation builds the
+grid and summation density), and implements ``accelerate`` (add to the acceleration before
+integration) and/or ``after_integration`` (act on positions and velocities, e.g. a floor).
+Each launch is counted in ``sim.stats()['calls'][name]``.
+"""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from numba import njit, prange
+
+from ..settings import Setting
+from .kernels import kernel_grad_factor, viscosity_laplacian
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .simulation import Simulation
+
+
+class Effect:
+    name = "effect"
+    SETTINGS: tuple[Setting, ...] = ()
+    needs_neighbours = False
+
+    def __init__(self, sim: "Simulation"):
+        self.sim = sim
+
+    def on_change(self, key: str, value) -> None:
+        """A live setting of this effect changed (values are read from ``sim.values`` anyway)."""
+
+    def accelerate(self) -> None:
+        """Add this effect's acceleration to ``sim.pool.acceleration``."""
+
+    def after_integration(self, dt: float) -> None:
+        """Act on the integrated positions/velocities (collisions)."""
+
+
+# ---------------------------------------------------------------------------------------- gravity
+@njit(cache=True, parallel=True)
+def _add_constant(acc, n, gx, gy, gz):
+    for i in prange(n):
+        acc[i, 0] += gx
+        acc[i, 1] += gy
+        acc[i, 2] += gz
+
+
+class Gravity(Effect):
+    """Uniform body acceleration; z-up frames (REP 103), so the default points along -z."""
+
+    name = "gravity"
+    SETTINGS = (Setting("gravity", "float[]", [0.0, 0.0, -9.81], "gravitational acceleration", unit="m/s^2",
+                        minimum=-1000.0, maximum=1000.0, length=3),)
+
+    def accelerate(self) -> None:
+        g = self.sim.values["gravity"]
+        _add_constant(self.sim.pool.arrays["acceleration"], self.sim.pool.n, g[0], g[1], g[2])
+        self.sim.count(self.name)
+
+
+# -------------------------------------------------------------------------------------- viscosity
+@njit(cache=True, parallel=True)
+def _laplacian_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, nu, acc):
+    """a_i += nu sum_j m_j / rho_j (v_j - v_i) lap W_ij: the report's Fig. 6 (Mueller et al. 2003
+    eq. 14) divided by m_i, with Mueller's viscosity-kernel Laplacian."""
+    for i in prange(n):
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for k in range(nbr_count[i]):
+            j = nbr[i, k]
+            d0 = xi - pos[j, 0]
+            d1 = yi - pos[j, 1]
+            d2 = zi - pos[j, 2]
+            f = mass[j] / density[j] * viscosity_laplacian(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+            ax += f * (vel[j, 0] - vel[i, 0])
+            ay += f * (vel[j, 1] - vel[i, 1])
+            az += f * (vel[j, 2] - vel[i, 2])
+        acc[i, 0] += nu * ax
+        acc[i, 1] += nu * ay
+        acc[i, 2] += nu * az
+
+
+class Viscosity(Effect):
+    """The report's viscosity force (its Fig. 6): kinematic viscosity times the SPH Laplacian of
+    velocity. Fluid-fluid only (walls are free-slip)."""
+
+    name = "viscosity"
+    needs_neighbours = True
+    SETTINGS = (Setting("fluid.viscosity", "float", 1e-3, "kinematic viscosity nu of the Laplacian term",
+                        unit="m^2/s", minimum=0.0, maximum=10.0),)
+
+    def accelerate(self) -> None:
+        sim = self.sim
+        nu = sim.values["fluid.viscosity"]
+        if nu == 0.0:
+            return
+        a, nl = sim.pool.arrays, sim.neighbours
+        _laplacian_viscosity(a["position"], a["velocity"], a["mass"], a["density"], sim.pool.n, nl.nbr, nl.count,
+                             sim.support, nu, a["acceleration"])
+        sim.count(self.name)
+
+
+@njit(cache=True, parallel=True)
+def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, alpha, c0, hs, acc):
+    """Monaghan (1992) eq. 4.1 with beta = 0: a_i -= sum_j m_j Pi_ij grad W_ij,
+    Pi_ij = -alpha c0 mu_ij / rho_ij for approaching pairs, mu_ij = hs v_ij.x_ij / (r^2 + 0.01 hs^2)."""
+    eps = 0.01 * hs * hs
+    for i in prange(n):
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for k in range(nbr_count[i]):
+            j = nbr[i, k]
+            d0 = xi - pos[j, 0]
+            d1 = yi - pos[j, 1]
+            d2 = zi - pos[j, 2]
+            vx = (vel[i, 0] - vel[j, 0]) * d0 + (vel[i, 1] - vel[j, 1]) * d1 + (vel[i, 2] - vel[j, 2]) * d2
+            if vx < 0.0:
+                r2 = d0 * d0 + d1 * d1 + d2 * d2
+                mu = hs * vx / (r2 + eps)
+                rho = 0.5 * (density[i] + density[j])
+                f = mass[j] * (-alpha * c0 * mu / rho) * kernel_grad_factor(math.sqrt(r2), h, kind)
+                ax -= f * d0
+                ay -= f * d1
+                az -= f * d2
+        acc[i, 0] += ax
+        acc[i, 1] += ay
+        acc[i, 2] += az
+
+
+class ArtificialViscosity(Effect):
+    """Monaghan's artificial viscosity: damps approaching pairs only; the usual WCSPH stabiliser
+    (alpha ~ 0.01-0.1). Uses the solver's speed of sound."""
+
+    name = "artificial_viscosity"
+    needs_neighbours = True
+    SETTINGS = (Setting("artificial_viscosity.alpha", "float", 0.05, "Monaghan alpha (dimensionless)",
+                        minimum=0.0, maximum=10.0),)
+
+    def accelerate(self) -> None:
+        sim = self.sim
+        alpha = sim.values["artificial_viscosity.alpha"]
+        c0 = sim.solver.sound_speed()
+        if alpha == 0.0 or c0 == 0.0:
+            return
+        a, nl = sim.pool.arrays, sim.neighbours
+        _artificial_viscosity(a["position"], a["velocity"], a["mass"], a["density"], sim.pool.n, nl.nbr,
+                              nl.count, sim.support, sim.kernel, alpha, c0, 0.5 * sim.support, a["acceleration"])
+        sim.count(self.name)
+
+
+# ------------------------------------------------------------------------------------------ floor
+@njit(cache=True, parallel=True)
+def _floor(pos, vel, n, height, restitution, friction):
+    for i in prange(n):
+        if pos[i, 2] < height:
+            pos[i, 2] = height
+            if vel[i, 2] < 0.0:
+                vel[i, 2] = -restitution * vel[i, 2]
+                vel[i, 0] *= 1.0 - friction
+                vel[i, 1] *= 1.0 - friction
+
+
+class Floor(Effect):
+    """A plane z = height that particles bounce on (restitution) and slide on (friction); no
+    neighbours, so ballistic spray scenes need no boundary particles."""
+
+    name = "floor"
+    SETTINGS = (
+        Setting("floor.height", "float", 0.0, "height of the floor plane", unit="m", minimum=-1e4, maximum=1e4),
+        Setting("floor.restitution", "float", 0.0, "normal velocity kept after a bounce (0..1)",
+                minimum=0.0, maximum=1.0),
+        Setting("floor.friction", "float", 1.0, "tangential velocity lost at a bounce (0..1)",
+                minimum=0.0, maximum=1.0),
+    )
+
+    def after_integration(self, dt: float) -> None:
+        sim, v = self.sim, self.sim.values
+        a = sim.pool.arrays
+        _floor(a["position"], a["velocity"], sim.pool.n, v["floor.height"], v["floor.restitution"],
+               v["floor.friction"])
+        sim.count(self.name)
+
+
+#: scene name of an effect -> class
+EFFECTS: dict[str, type[Effect]] = {cls.name: cls for cls in (Gravity, Viscosity, ArtificialViscosity, Floor)}

@@ -1,0 +1,159 @@
+"""Uniform-grid neighbour search (Ihmsen et al. 2014, sec. 4.1; Green 2010 "Particle Simulation using CUDA").
+
+Cells are one support radius wide, so every neighbour of a particle lies in the 3 x 3 x 3 block of
+cells around it. Particles are counting-sorted by cell (stable, O(N + cells)), and the caller
+reorders its particle arrays into that order, so a neighbour loop streams through memory: the
+three cells of one (y, z) row are contiguous and are read as one span.
+
+Particles outside the grid are put in the nearest border cell. Clamping a cell coordinate is
+monotone and never increases the difference of two coordinates, so two particles closer than one
+cell still land in adjacent cells: the search stays exact, only slower, out there.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, inline="always")
+def cell_of_point(x, y, z, lo, inv_cell, dims):
+    """Clamped cell coordinates of a point."""
+    cx = int(math.floor((x - lo[0]) * inv_cell))
+    cy = int(math.floor((y - lo[1]) * inv_cell))
+    cz = int(math.floor((z - lo[2]) * inv_cell))
+    cx = min(max(cx, 0), dims[0] - 1)
+    cy = min(max(cy, 0), dims[1] - 1)
+    cz = min(max(cz, 0), dims[2] - 1)
+    return cx, cy, cz
+
+
+@njit(cache=True, inline="always")
+def row_span(cell_start, dims, cx, cy, cz):
+    """Index range [start, end) of the sorted particles in cells (cx-1..cx+1, cy, cz)."""
+    x0 = max(cx - 1, 0)
+    x1 = min(cx + 1, dims[0] - 1)
+    base = dims[0] * (cy + dims[1] * cz)
+    return cell_start[base + x0], cell_start[base + x1 + 1]
+
+
+@njit(cache=True, parallel=True)
+def _assign_cells(pos, n, lo, inv_cell, dims, cell):
+    for i in prange(n):
+        cx, cy, cz = cell_of_point(pos[i, 0], pos[i, 1], pos[i, 2], lo, inv_cell, dims)
+        cell[i] = cx + dims[0] * (cy + dims[1] * cz)
+
+
+@njit(cache=True)
+def _counting_sort(cell, n, cell_start, cursor, order, sorted_cell):
+    """Stable counting sort: order[k] = index of the k-th particle in cell order."""
+    ncell = cursor.shape[0]
+    cell_start[:] = 0
+    for i in range(n):
+        cell_start[cell[i] + 1] += 1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    cursor[:] = cell_start[:ncell]
+    for i in range(n):
+        c = cell[i]
+        k = cursor[c]
+        order[k] = i
+        sorted_cell[k] = c
+        cursor[c] = k + 1
+
+
+class UniformGrid:
+    """Cell bookkeeping for up to ``capacity`` points in the box [lo, hi] with cells of ``cell_size`` [m].
+
+    After ``sort(pos, n)``: ``order`` maps sorted slot -> original index, ``cell`` holds the cell of
+    each sorted slot, and ``cell_start[c]:cell_start[c+1]`` is cell c's span in the sorted arrays.
+    """
+
+    def __init__(self, lo, hi, cell_size: float, capacity: int):
+        self.lo = np.asarray(lo, dtype=np.float64)
+        self.hi = np.asarray(hi, dtype=np.float64)
+        self.cell_size = float(cell_size)
+        self.inv_cell = 1.0 / self.cell_size
+        self.dims = np.maximum(1, np.ceil((self.hi - self.lo) * self.inv_cell)).astype(np.int64)
+        ncell = int(np.prod(self.dims))
+        self.cell_start = np.zeros(ncell + 1, dtype=np.int64)
+        self._cursor = np.zeros(ncell, dtype=np.int64)
+        self._unsorted_cell = np.zeros(0, dtype=np.int64)
+        self.order = np.zeros(0, dtype=np.int64)
+        self.cell = np.zeros(0, dtype=np.int64)
+        self.reserve(capacity)
+
+    @property
+    def cell_count(self) -> int:
+        return self._cursor.shape[0]
+
+    def reserve(self, capacity: int) -> None:
+        """Make room for ``capacity`` points (allocates only when growing)."""
+        if capacity > self.order.shape[0]:
+            self._unsorted_cell = np.zeros(capacity, dtype=np.int64)
+            self.order = np.zeros(capacity, dtype=np.int64)
+            self.cell = np.zeros(capacity, dtype=np.int64)
+
+    def sort(self, pos: np.ndarray, n: int) -> np.ndarray:
+        """Bin the first ``n`` points and return ``order[:n]`` (sorted slot -> original index)."""
+        self.reserve(n)
+        _assign_cells(pos, n, self.lo, self.inv_cell, self.dims, self._unsorted_cell)
+        _counting_sort(self._unsorted_cell, n, self.cell_start, self._cursor, self.order, self.cell)
+        return self.order[:n]
+
+
+@njit(cache=True)
+def _neighbour_csr(pos, n, cell, dims, radius, other_pos, other_start, same, counts_only, offsets, out):
+    """Neighbours (r < radius, excluding self when other_pos is pos) of sorted points, CSR layout."""
+    r2max = radius * radius
+    total = 0
+    for i in range(n):
+        c = cell[i]
+        cx = c % dims[0]
+        cy = (c // dims[0]) % dims[1]
+        cz = c // (dims[0] * dims[1])
+        if not counts_only:
+            total = offsets[i]
+        for dz in range(-1, 2):
+            z = cz + dz
+            if z < 0 or z >= dims[2]:
+                continue
+            for dy in range(-1, 2):
+                y = cy + dy
+                if y < 0 or y >= dims[1]:
+                    continue
+                s, e = row_span(other_start, dims, cx, y, z)
+                for j in range(s, e):
+                    if same and j == i:
+                        continue
+                    d0 = pos[i, 0] - other_pos[j, 0]
+                    d1 = pos[i, 1] - other_pos[j, 1]
+                    d2 = pos[i, 2] - other_pos[j, 2]
+                    if d0 * d0 + d1 * d1 + d2 * d2 < r2max:
+                        if counts_only:
+                            offsets[i + 1] += 1
+                        else:
+                            out[total] = j
+                            total += 1
+    return total
+
+
+def neighbour_lists(grid: UniformGrid, pos_sorted: np.ndarray, n: int, radius: float,
+                    other_pos: np.ndarray | None = None, other_grid: UniformGrid | None = None):
+    """CSR neighbour lists (offsets, indices) of sorted points: a debugging and testing aid.
+
+    The step never materialises lists; it walks the cells directly. ``other_*`` searches a second
+    sorted set (e.g. boundary particles) binned on an identical grid.
+    """
+    same = other_pos is None
+    other_pos = pos_sorted if same else other_pos
+    other_start = grid.cell_start if other_grid is None else other_grid.cell_start
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    _neighbour_csr(pos_sorted, n, grid.cell, grid.dims, radius, other_pos, other_start, same,
+                   True, offsets, offsets)
+    np.cumsum(offsets, out=offsets)
+    out = np.zeros(offsets[-1], dtype=np.int64)
+    _neighbour_csr(pos_sorted, n, grid.cell, grid.dims, radius, other_pos, other_start, same,
+                   False, offsets, out)
+    return offsets, out

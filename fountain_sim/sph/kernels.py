@@ -1,0 +1,109 @@
+"""SPH smoothing kernels in 3D, with compact support radius ``h`` [m] (W = 0 for r >= h).
+
+``h`` here is the *support radius* (as in SPlisHSPlasH), not the smoothing length; with
+``fluid.support_factor = 2`` it is two particle spacings (about 30 neighbours).
+
+Kernels are selected by an integer code so one compiled neighbour loop serves both
+(``CUBIC`` or ``WENDLAND``); the branch is uniform across a loop and costs nothing measurable.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+CUBIC = 0
+WENDLAND = 1
+KERNELS = {"cubic": CUBIC, "wendland": WENDLAND}
+
+
+@njit(cache=True, inline="always")
+def kernel_w(r, h, kind):
+    """W(r, h) [1/m^3].
+
+    cubic: Monaghan (1992) cubic B-spline, normalised for 3D with support h
+    (Ihmsen et al. 2014 SPH Fluids in Computer Graphics, eq. 4 with h = 2 x smoothing length).
+    wendland: Wendland C2 (Dehnen & Aly 2012, table 1), 21/(2 pi h^3) (1-q)^4 (1+4q).
+    """
+    q = r / h
+    if q >= 1.0:
+        return 0.0
+    if kind == CUBIC:
+        k = 8.0 / (math.pi * h * h * h)
+        if q <= 0.5:
+            return k * (6.0 * q * q * q - 6.0 * q * q + 1.0)
+        t = 1.0 - q
+        return k * 2.0 * t * t * t
+    t = 1.0 - q
+    return 21.0 / (2.0 * math.pi * h * h * h) * t * t * t * t * (1.0 + 4.0 * q)
+
+
+@njit(cache=True, inline="always")
+def kernel_grad_factor(r, h, kind):
+    """(dW/dr) / r [1/m^5], so that grad_i W(x_i - x_j) = factor * (x_i - x_j).
+
+    Dividing by r is exact at r -> 0 for both kernels (dW/dr ~ r near 0), and the factor
+    is never evaluated at r = 0 by the callers (a particle is not its own neighbour there).
+    """
+    q = r / h
+    if q >= 1.0 or r <= 0.0:
+        return 0.0
+    if kind == CUBIC:
+        k = 48.0 / (math.pi * h * h * h)
+        if q <= 0.5:
+            dwdr = k * q * (3.0 * q - 2.0) / h
+        else:
+            t = 1.0 - q
+            dwdr = -k * t * t / h
+        return dwdr / r
+    t = 1.0 - q
+    dwdr = -21.0 / (2.0 * math.pi * h * h * h) * 20.0 * q * t * t * t / h
+    return dwdr / r
+
+
+@njit(cache=True, inline="always")
+def viscosity_laplacian(r, h):
+    """Laplacian of Mueller et al. (2003) viscosity kernel, 45/(pi h^6) (h - r) [1/m^5].
+
+    The report's viscosity force (its Fig. 6) needs a kernel Laplacian; the cubic spline's
+    changes sign inside the support, which makes that force pump energy. Mueller's kernel was
+    designed for this term: its Laplacian is positive everywhere in the support.
+    """
+    if r >= h:
+        return 0.0
+    return 45.0 / (math.pi * h ** 6) * (h - r)
+
+
+@njit(cache=True)
+def kernel_values(r, h, kind):
+    """W for an array of distances (tests, lattice sums); not used in the step."""
+    out = np.empty(r.shape[0])
+    for i in range(r.shape[0]):
+        out[i] = kernel_w(r[i], h, kind)
+    return out
+
+
+@njit(cache=True)
+def kernel_gradients(d, h, kind):
+    """grad W for an (M, 3) array of offsets x_i - x_j (tests); not used in the step."""
+    out = np.empty_like(d)
+    for i in range(d.shape[0]):
+        r = math.sqrt(d[i, 0] ** 2 + d[i, 1] ** 2 + d[i, 2] ** 2)
+        f = kernel_grad_factor(r, h, kind)
+        for a in range(3):
+            out[i, a] = f * d[i, a]
+    return out
+
+
+def lattice_density_sum(spacing: float, h: float, kind: int) -> float:
+    """Sum of W over a full cubic lattice of ``spacing`` around one site [1/m^3].
+
+    Particle mass is set to rest_density / this sum, so a block at rest spacing starts at
+    exactly the rest density instead of a few percent off (which would start it with a jolt).
+    """
+    n = int(math.ceil(h / spacing)) + 1
+    ax = np.arange(-n, n + 1) * spacing
+    x, y, z = np.meshgrid(ax, ax, ax, indexing="ij")
+    r = np.sqrt(x * x + y * y + z * z).ravel()
+    return float(kernel_values(r, h, kind).sum())

@@ -1,0 +1,376 @@
+"""The simulation: assembles the step once from the scene's solver and effects, chooses the time
+step, and exposes state, stats and live settings.
+
+Stages a solver's ``step`` calls, each timed into ``stats()['stage_s']``:
+grid (sort by cell and reorder), density, forces (effects), pressure, integration, boundary
+(effect collisions and the domain clamp), emission (recycling and the emitter). A stage the scene
+does not need does nothing and is not timed.
+"""
+from __future__ import annotations
+
+import math
+import time
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+
+from ..settings import SettingError, SettingGroup
+from .boundary import BoundaryParticles, clamp_to_domain, collide, sample_geometry, wall_surfaces
+from .density import NeighbourLists
+from .effects import EFFECTS
+from .emitters import FountainEmitter
+from .grid import UniformGrid
+from .kernels import KERNELS, lattice_density_sum
+from .scene import Scene, SceneError
+from .solvers import SOLVERS
+from .state import BLOCK, ParticleState
+
+#: the force criterion dt <= FORCE_FACTOR sqrt(spacing / max |a|) (Monaghan 1992, sec. 10.3)
+FORCE_FACTOR = 0.25
+
+
+@njit(cache=True, parallel=True)
+def _symplectic_euler(pos, vel, acc, age, n, dt):
+    """v(t+dt) = v + dt a; x(t+dt) = x + dt v(t+dt): the report's Fig. 8."""
+    for i in prange(n):
+        for a in range(3):
+            vel[i, a] += dt * acc[i, a]
+            pos[i, a] += dt * vel[i, a]
+        age[i] += dt
+
+
+@njit(cache=True, parallel=True)
+def _max_norm(v, n):
+    """max_i |v_i| over the first n rows."""
+    m = 0.0
+    for i in prange(n):
+        s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+        m = max(m, s)
+    return math.sqrt(m)
+
+
+@njit(cache=True, parallel=True)
+def _zero(a, n):
+    for i in prange(n):
+        for k in range(a.shape[1]):
+            a[i, k] = 0.0
+
+
+def _lattice(lo, hi, spacing: float) -> np.ndarray:
+    """Points spacing apart filling [lo, hi], half a spacing in from each face."""
+    axes = []
+    for a in range(3):
+        count = int(math.floor((hi[a] - lo[a]) / spacing + 1e-9))
+        axes.append(lo[a] + spacing * (0.5 + np.arange(max(count, 0))))
+    g = np.meshgrid(*axes, indexing="ij")
+    return np.stack([x.ravel() for x in g], 1)
+
+
+class StateView(dict):
+    """The alive particles as numpy views: positions (N,3) [m], velocities (N,3) [m/s], density (N,)
+    [kg/m^3], pressure (N,) [Pa], age (N,) [s], id (N,). Item or attribute access."""
+
+    def __init__(self, pool: ParticleState):
+        n = pool.n
+        a = pool.arrays
+        super().__init__(positions=a["position"][:n], velocities=a["velocity"][:n], density=a["density"][:n],
+                         pressure=a["pressure"][:n], age=a["age"][:n], id=a["id"][:n])
+
+    def __getattr__(self, name):
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+class Simulation:
+    """One running scene. See docs/engine.md for the API and docs/ARCHITECTURE.md for the contract."""
+
+    def __init__(self, scene: Scene, seed: int = 0):
+        if not isinstance(scene, Scene):
+            raise TypeError("Simulation needs a Scene (Scene.load(name) or Scene.from_yaml(text))")
+        self.scene = scene
+        self.seed = int(seed)
+        self._group = scene.settings()
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def reset(self) -> None:
+        """Back to the scene's initial state and values (live changes are dropped)."""
+        scene = self.scene
+        self.values: dict[str, Any] = dict(scene.values)
+        v = self.values
+        self.rng = np.random.default_rng(self.seed)
+        self.spacing = v["fluid.spacing"]
+        self.support = self.spacing * v["fluid.support_factor"]
+        self.kernel = KERNELS[v["fluid.kernel"]]
+        self._lattice_sum = lattice_density_sum(self.spacing, self.support, self.kernel)
+        self.particle_radius = 0.5 * self.spacing
+        self.lo = np.asarray(v["domain.min"], dtype=np.float64)
+        self.hi = np.asarray(v["domain.max"], dtype=np.float64)
+
+        self.solver = SOLVERS[scene.solver](self)
+        self.effects = [EFFECTS[name](self) for name in scene.effects]
+        self.emitter = FountainEmitter(self) if scene.has_emitter else None
+        self.uses_grid = self.solver.needs_neighbours or any(e.needs_neighbours for e in self.effects)
+
+        self.time = 0.0
+        self.step_index = 0
+        self.dt = 0.0
+        self.emitted = 0
+        self.recycled = 0
+        self.clamp_count = 0
+        self.rollbacks = 0
+        self.step_wall_s = 0.0
+        self.calls: dict[str, int] = {"grid": 0, "density": 0, "pressure": 0,
+                                      **{e.name: 0 for e in self.effects}}
+        self.stage_s: dict[str, float] = {}
+        self._dt_limit = math.inf
+
+        initial = self._initial_fluid()
+        capacity = max(v["particles.max_count"], 1)
+        if initial.shape[0] > v["particles.max_count"]:
+            raise SceneError("particles.max_count", f"the initial fluid has {initial.shape[0]} particles, more "
+                             f"than max_count {v['particles.max_count']}", f">= {initial.shape[0]}")
+        self.pool = ParticleState(capacity)
+        self.particle_mass = v["fluid.rest_density"] / self._lattice_sum
+        for p in initial:
+            self.pool.append(p, (0.0, 0.0, 0.0), self.particle_mass, BLOCK)
+        self.initial_count = initial.shape[0]
+
+        self.grid = None
+        self.walls = None
+        self.neighbours = None
+        self.wall_collisions = 0
+        self._planes, self._cylinders = wall_surfaces(scene.boundaries)
+        if self.uses_grid:
+            self.grid = UniformGrid(self.lo, self.hi, self.support, capacity)
+            self.neighbours = NeighbourLists(capacity, v["fluid.support_factor"])
+            samples = sample_geometry(scene.boundaries, self.spacing)
+            self.walls = BoundaryParticles(samples, self.lo, self.hi, self.support, self.kernel,
+                                           v["fluid.rest_density"], self.spacing)
+
+    def _initial_fluid(self) -> np.ndarray:
+        """Fluid blocks at rest on the rest lattice, half a spacing in from their faces and walls."""
+        s = self.spacing
+        parts = [np.zeros((0, 3))]
+        basins = [b for b in self.scene.boundaries if b["type"] == "basin"]
+        nozzles = [b for b in self.scene.boundaries if b["type"] == "nozzle"]
+        for block in self.scene.fluid_blocks:
+            if block["type"] == "box":
+                parts.append(_lattice(block["min"], block["max"], s))
+                continue
+            basin = basins[0]
+            c, r = np.asarray(basin["center"], float), basin["radius"]
+            pts = _lattice(c - [r, r, 0.0], c + [r, r, block["depth"]], s)
+            keep = np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]) <= r - 0.5 * s
+            for nz in nozzles:
+                q = np.asarray(nz["position"], float)
+                inside = (np.hypot(pts[:, 0] - q[0], pts[:, 1] - q[1]) < nz["radius"] + 0.5 * s) & \
+                         (pts[:, 2] > q[2] - nz["height"] - 0.5 * s) & (pts[:, 2] < q[2] + 0.5 * s)
+                keep &= ~inside
+            parts.append(pts[keep])
+        return np.concatenate(parts)
+
+    # ------------------------------------------------------------------ stages (used by solvers)
+    @contextmanager
+    def timed(self, stage: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.stage_s[stage] = self.stage_s.get(stage, 0.0) + time.perf_counter() - t0
+
+    def count(self, name: str) -> None:
+        """Count one launch of a component's kernel (reported in stats()['calls'])."""
+        self.calls[name] = self.calls.get(name, 0) + 1
+
+    def update_neighbours(self) -> None:
+        """Sort particles by grid cell and reorder every particle array into that order."""
+        if not self.uses_grid:
+            return
+        with self.timed("grid"):
+            order = self.grid.sort(self.pool.arrays["position"], self.pool.n)
+            self.pool.reorder(order)
+            self.count("grid")
+
+    def compute_density(self) -> None:
+        if not self.uses_grid:
+            return
+        with self.timed("density"):
+            a = self.pool.arrays
+            self.neighbours.density(a["position"], a["mass"], self.pool.n, self.grid, self.walls, self.support,
+                                    self.kernel, a["density"])
+            self.count("density")
+
+    def apply_effects(self) -> None:
+        """Reset the acceleration and let every listed effect add to it."""
+        with self.timed("forces"):
+            _zero(self.pool.arrays["acceleration"], self.pool.n)
+            for effect in self.effects:
+                effect.accelerate()
+
+    def choose_dt(self, sound_speed: float) -> float:
+        """dt = min(dt_max, cfl * spacing / (c + max speed), 0.25 sqrt(spacing / max |a|))
+        (Monaghan 1992 sec. 10.3), and never past the end of an ``advance``."""
+        v, st = self.values, self.pool
+        dt = v["time.dt_max"]
+        vmax = _max_norm(st.arrays["velocity"], st.n)
+        amax = _max_norm(st.arrays["acceleration"], st.n)
+        if sound_speed + vmax > 0.0:
+            dt = min(dt, v["time.cfl"] * self.spacing / (sound_speed + vmax))
+        if amax > 0.0:
+            dt = min(dt, FORCE_FACTOR * math.sqrt(self.spacing / amax))
+        return min(dt, self._dt_limit)
+
+    def integrate(self, dt: float) -> None:
+        with self.timed("integration"):
+            a = self.pool.arrays
+            _symplectic_euler(a["position"], a["velocity"], a["acceleration"], a["age"], self.pool.n, dt)
+
+    def enforce_boundaries(self, dt: float) -> None:
+        with self.timed("boundary"):
+            for effect in self.effects:
+                effect.after_integration(dt)
+            a = self.pool.arrays
+            if self._planes.shape[0] or self._cylinders.shape[0]:
+                self.wall_collisions += collide(a["position"], a["velocity"], self.pool.n, dt, self._planes,
+                                                self._cylinders)
+            self.clamp_count += clamp_to_domain(a["position"], a["velocity"], self.pool.n, self.lo, self.hi)
+
+    def emit(self, dt: float) -> None:
+        """Recycle expired particles (and any beyond max_count), then emit."""
+        with self.timed("emission"):
+            st, v = self.pool, self.values
+            if self.emitter is not None:
+                rows = st.expired_rows(v["particles.lifetime"])
+                if rows.size:
+                    self.recycled += rows.size
+                    st.remove_rows(rows.copy())
+            excess = st.n - v["particles.max_count"]
+            if excess > 0:
+                self._retire_oldest(excess)
+            if self.emitter is not None:
+                self.emitter.emit(dt)
+
+    def _retire_oldest(self, count: int) -> None:
+        """Retire ``count`` particles, emitted ones first, oldest first (after a cut of max_count)."""
+        a = self.pool.arrays
+        n = self.pool.n
+        key = np.lexsort((-a["age"][:n], -a["kind"][:n].astype(np.int64)))
+        rows = np.sort(key[:count])[::-1].astype(np.int64)
+        self.recycled += rows.size
+        self.pool.remove_rows(np.ascontiguousarray(rows))
+
+    # ------------------------------------------------------------------ public API
+    def step(self) -> float:
+        """One time step; returns dt [s]."""
+        t0 = time.perf_counter()
+        self.stage_s = {}
+        dt = self.solver.step()
+        self.time += dt
+        self.dt = dt
+        self.step_index += 1
+        self.step_wall_s = time.perf_counter() - t0
+        return dt
+
+    def advance(self, seconds: float) -> int:
+        """Take as many adaptive steps as needed to advance ``seconds`` of simulated time; returns steps."""
+        seconds = float(seconds)
+        if not math.isfinite(seconds) or seconds < 0:
+            raise SettingError("seconds", f"must be finite and >= 0, got {seconds}", ">= 0")
+        end = self.time + seconds
+        steps = 0
+        try:
+            while end - self.time > 1e-12 * max(1.0, abs(end)):
+                self._dt_limit = end - self.time
+                self.step()
+                steps += 1
+        finally:
+            self._dt_limit = math.inf
+        self.time = max(self.time, end) if steps else self.time
+        return steps
+
+    @property
+    def state(self) -> "StateView":
+        """Views of the alive particles (no copy; valid until the next step or set)."""
+        return StateView(self.pool)
+
+    def settings(self) -> SettingGroup:
+        """The declared settings of this scene's components (core, solver, effects, emitter)."""
+        return self._group
+
+    def get(self, key: str) -> Any:
+        self._group.get(key)
+        return self.values[key]
+
+    def set(self, key: str, value: Any) -> None:
+        """Change a live setting between steps, validated as in scene loading; on any error nothing changes."""
+        setting = self._group.get(key)
+        new = setting.validate(value)
+        if not setting.live:
+            raise SettingError(key, "is fixed when the scene loads",
+                               f"build a new Simulation from scene.with_overrides({{{key!r}: ...}})")
+        self.values[key] = new
+        if key == "fluid.rest_density":
+            self.particle_mass = new / self._lattice_sum
+            self.pool.arrays["mass"][: self.pool.n] = self.particle_mass
+            if self.walls is not None:
+                self.walls.set_rest_density(new)
+        elif key == "particles.max_count":
+            self.pool.grow(new)
+            if self.grid is not None:
+                self.grid.reserve(new)
+                self.neighbours.reserve(new)
+        for component in [self.solver, *self.effects, self.emitter]:
+            if component is not None and any(s.key == key for s in component.SETTINGS):
+                component.on_change(key, new)
+
+    def geometry(self) -> list[dict]:
+        """Static scene geometry (SI, z-up): the domain, then each boundary item."""
+        items = [{"type": "domain", "min": list(self.values["domain.min"]), "max": list(self.values["domain.max"])}]
+        for b in self.scene.boundaries:
+            items.append({k: (list(v) if isinstance(v, list) else v) for k, v in b.items()})
+        if self.walls is not None:
+            items.append({"type": "boundary_particles", "count": int(self.walls.n)})
+        return items
+
+    def stats(self) -> dict:
+        st = self.pool
+        n = st.n
+        a = st.arrays
+        rho0 = self.values["fluid.rest_density"]
+        if self.uses_grid and n:
+            excess = np.maximum(a["density"][:n] / rho0 - 1.0, 0.0)
+            err_mean, err_max = float(excess.mean()), float(excess.max())
+        else:
+            err_mean = err_max = 0.0
+        speed2 = np.einsum("ij,ij->i", a["velocity"][:n], a["velocity"][:n])
+        return {
+            "time": self.time,
+            "step": self.step_index,
+            "dt": self.dt,
+            "step_wall_s": self.step_wall_s,
+            "alive": n,
+            "initial": self.initial_count,
+            "emitted": self.emitted,
+            "recycled": self.recycled,
+            "capacity": st.capacity,
+            "density_error_mean": err_mean,
+            "density_error_max": err_max,
+            "kinetic_energy": float(0.5 * np.dot(a["mass"][:n], speed2)),
+            "max_speed": float(math.sqrt(speed2.max())) if n else 0.0,
+            "solver": self.solver.name,
+            "solver_iterations": self.solver.iterations,
+            "sound_speed": self.solver.sound_speed(),
+            "effects": [e.name for e in self.effects],
+            "stage_s": dict(self.stage_s),
+            "calls": dict(self.calls),
+            "clamp_count": self.clamp_count,
+            "rollbacks": self.rollbacks,
+            "wall_collisions": self.wall_collisions,
+            "boundary_particles": 0 if self.walls is None else int(self.walls.n),
+            "neighbour_grid": self.grid is not None,
+        }

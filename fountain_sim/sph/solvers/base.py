@@ -1,0 +1,59 @@
+"""The ``PressureSolver`` interface: a solver owns the order of one time step (as SPlisHSPlasH's
+``TimeStep`` does), using the shared stages of the ``Simulation`` (grid, density, effects, time step,
+integration, boundaries, emission). WCSPH only adds a pressure acceleration; DFSPH will override
+``step`` to put its two solves around the effects."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from ...settings import Setting
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..simulation import Simulation
+
+
+class PressureSolver:
+    """Base class. Subclasses set ``name`` and ``SETTINGS`` and implement ``pressure_acceleration``
+    (or override ``step`` entirely)."""
+
+    name = "base"
+    #: settings this solver declares (scene validation and ``sim.set`` derive from them)
+    SETTINGS: tuple[Setting, ...] = ()
+    #: whether the solver needs the neighbour grid and summation density
+    needs_neighbours = True
+
+    def __init__(self, sim: "Simulation"):
+        self.sim = sim
+        #: iterations of the last solve (1 for a one-pass scheme, 0 for none)
+        self.iterations = 0
+
+    def sound_speed(self) -> float:
+        """Numerical speed of sound [m/s] used by the CFL condition (0: incompressible or none)."""
+        return 0.0
+
+    def on_change(self, key: str, value) -> None:
+        """A live setting of this solver changed (values are read from ``sim.values`` anyway)."""
+
+    def pressure_acceleration(self) -> None:
+        """Add the pressure acceleration to ``sim.pool.acceleration`` (after density is known)."""
+
+    def step(self) -> float:
+        """One time step; returns dt [s]. Symplectic Euler, the report's Fig. 8."""
+        sim = self.sim
+        sim.update_neighbours()
+        sim.compute_density()
+        sim.apply_effects()
+        with sim.timed("pressure"):
+            self.pressure_acceleration()
+        dt = sim.choose_dt(self.sound_speed())
+        sim.integrate(dt)
+        sim.enforce_boundaries(dt)
+        sim.emit(dt)
+        return dt
+
+
+class NoPressure(PressureSolver):
+    """No pressure at all: ballistic spray (the ``jet`` scene). Builds no grid unless an effect asks."""
+
+    name = "none"
+    needs_neighbours = False

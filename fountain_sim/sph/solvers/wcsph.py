@@ -1,0 +1,106 @@
+"""Weakly compressible SPH (Monaghan 1994; Becker & Teschner 2007): pressure from an equation of
+state, then the symmetric pressure force, which conserves linear momentum pairwise."""
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange
+
+from ...settings import Setting
+from ..kernels import kernel_grad_factor
+from .base import PressureSolver
+
+TAIT_EXPONENT = 7.0
+
+
+@njit(cache=True, parallel=True)
+def equation_of_state(density, n, rest_density, stiffness, tait, clamp_negative, out):
+    """p = B ((rho/rho0)^7 - 1) (Tait, Becker & Teschner 2007 eq. 6) or the report's linear
+    p = B (rho/rho0 - 1) = k (rho - rho0) with k = B / rho0 (its Fig. 4). B is ``stiffness`` [Pa].
+
+    Negative pressure is clamped to 0 by default: summation density is deficient at a free surface,
+    so there p < 0 would act as an artificial tension that pulls surface and spray particles into
+    clumps (the tensile instability); clamping keeps free jets and splashes free, at the price of no
+    cohesion.
+    """
+    for i in prange(n):
+        ratio = density[i] / rest_density
+        if tait:
+            p = stiffness * (ratio ** TAIT_EXPONENT - 1.0)
+        else:
+            p = stiffness * (ratio - 1.0)
+        if clamp_negative and p < 0.0:
+            p = 0.0
+        out[i] = p
+
+
+@njit(cache=True, parallel=True)
+def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, kind,
+                          bpos, bpsi, wnbr, wnbr_count, acc):
+    """a_i -= sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij   (Monaghan 1992 eq. 3.3)
+             + sum_b psi_b p_i/rho_i^2 grad W_ib                (Akinci et al. 2012 eq. 10)."""
+    for i in prange(n):
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        pi_term = pressure[i] / (density[i] * density[i])
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for k in range(nbr_count[i]):
+            j = nbr[i, k]
+            d0 = xi - pos[j, 0]
+            d1 = yi - pos[j, 1]
+            d2 = zi - pos[j, 2]
+            r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            f = mass[j] * (pi_term + pressure[j] / (density[j] * density[j])) * kernel_grad_factor(r, h, kind)
+            ax -= f * d0
+            ay -= f * d1
+            az -= f * d2
+        if pi_term != 0.0:
+            for k in range(wnbr_count[i]):
+                j = wnbr[i, k]
+                d0 = xi - bpos[j, 0]
+                d1 = yi - bpos[j, 1]
+                d2 = zi - bpos[j, 2]
+                r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                f = bpsi[j] * pi_term * kernel_grad_factor(r, h, kind)
+                ax -= f * d0
+                ay -= f * d1
+                az -= f * d2
+        acc[i, 0] += ax
+        acc[i, 1] += ay
+        acc[i, 2] += az
+
+
+class WCSPH(PressureSolver):
+    """Equation of state + symmetric pressure force, one pass per step."""
+
+    name = "wcsph"
+    SETTINGS = (
+        Setting("fluid.stiffness", "float", 50000.0, "equation-of-state stiffness B", unit="Pa",
+                minimum=1.0, maximum=1e9),
+        Setting("fluid.eos", "str", "tait", "equation of state: Tait (gamma = 7) or the report's linear",
+                choices=("tait", "linear")),
+        Setting("fluid.clamp_negative_pressure", "bool", True,
+                "clamp negative pressure to 0 (no artificial surface tension)"),
+    )
+
+    def sound_speed(self) -> float:
+        """c = sqrt(dp/drho at rho0): sqrt(7 B / rho0) for Tait, sqrt(B / rho0) for linear."""
+        v = self.sim.values
+        factor = TAIT_EXPONENT if v["fluid.eos"] == "tait" else 1.0
+        return math.sqrt(factor * v["fluid.stiffness"] / v["fluid.rest_density"])
+
+    def pressure_acceleration(self) -> None:
+        sim = self.sim
+        st = sim.pool
+        v = sim.values
+        n = st.n
+        a = st.arrays
+        equation_of_state(a["density"], n, v["fluid.rest_density"], v["fluid.stiffness"],
+                          v["fluid.eos"] == "tait", v["fluid.clamp_negative_pressure"], a["pressure"])
+        nl, b = sim.neighbours, sim.walls
+        pressure_acceleration(a["position"], a["mass"], a["density"], a["pressure"], n, nl.nbr, nl.count,
+                              sim.support, sim.kernel, b.position, b.psi, nl.wall_nbr, nl.wall_count,
+                              a["acceleration"])
+        sim.count("pressure")
+        self.iterations = 1

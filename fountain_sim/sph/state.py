@@ -1,0 +1,207 @@
+"""Particle state: struct of arrays in a fixed-capacity pool.
+
+The alive particles are always the first ``n`` rows of every array (the pool stays compact), so
+``views()`` are plain slices with no copy and every loop runs over ``range(n)``. Each step the
+arrays are reordered by grid cell (for memory locality), so a particle's row changes; its ``id``
+does not. Retired particles leave the compact range and their ids go to a FIFO free list, from
+which the emitter re-launches them before creating new ones.
+
+Fields are registered by name, so a solver can add per-particle arrays (DFSPH's stiffness
+factors, warm-start values) that are reordered, retired and snapshotted like the rest.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from numba import njit, prange
+
+#: kind of a particle: part of an initial fluid block, or launched by an emitter (only those age out).
+BLOCK = 0
+EMITTED = 1
+
+
+@njit(cache=True, parallel=True)
+def _gather_2d(src, order, n, dst):
+    for k in prange(n):
+        i = order[k]
+        for a in range(src.shape[1]):
+            dst[k, a] = src[i, a]
+
+
+@njit(cache=True, parallel=True)
+def _gather_1d(src, order, n, dst):
+    for k in prange(n):
+        dst[k] = src[order[k]]
+
+
+@njit(cache=True)
+def _removal_moves(remove_sorted_desc, n, src, dst):
+    """Plan swap-with-last removal; returns (number of moves, new n). Rows src[k] -> dst[k]."""
+    moves = 0
+    for r in range(remove_sorted_desc.shape[0]):
+        idx = remove_sorted_desc[r]
+        last = n - 1
+        if idx != last:
+            src[moves] = last
+            dst[moves] = idx
+            moves += 1
+        n -= 1
+    return moves, n
+
+
+@njit(cache=True)
+def _apply_moves(a, src, dst, moves):
+    for k in range(moves):
+        a[dst[k]] = a[src[k]]
+
+
+@njit(cache=True)
+def _expired(age, kind, n, lifetime, out):
+    """Rows of emitted particles older than ``lifetime`` [s], in descending row order."""
+    count = 0
+    for i in range(n - 1, -1, -1):
+        if kind[i] == EMITTED and age[i] > lifetime:
+            out[count] = i
+            count += 1
+    return count
+
+
+class ParticleState:
+    """Fixed-capacity struct-of-arrays pool. ``n`` alive rows first; ``capacity`` rows in all."""
+
+    #: name -> (trailing shape, dtype) of the built-in fields
+    BASE_FIELDS = {
+        "position": ((3,), np.float64),   # [m]
+        "velocity": ((3,), np.float64),   # [m/s]
+        "acceleration": ((3,), np.float64),  # [m/s^2], rebuilt each step
+        "density": ((), np.float64),      # [kg/m^3]
+        "pressure": ((), np.float64),     # [Pa]
+        "mass": ((), np.float64),         # [kg]
+        "age": ((), np.float64),          # [s] since (re)launch or start
+        "id": ((), np.int64),
+        "kind": ((), np.int8),            # BLOCK or EMITTED
+    }
+    #: fields the public ``sim.state`` exposes
+    PUBLIC = ("position", "velocity", "density", "pressure", "age", "id")  # see Simulation.state
+
+    def __init__(self, capacity: int):
+        self.capacity = int(capacity)
+        self.n = 0
+        self.next_id = 0
+        self.free_ids: deque[int] = deque()
+        self._spec: dict[str, tuple] = {}
+        self.arrays: dict[str, np.ndarray] = {}
+        self._spare: dict[str, np.ndarray] = {}
+        for name, (shape, dtype) in self.BASE_FIELDS.items():
+            self.add_field(name, shape, dtype)
+        self._order_spare = np.zeros(self.capacity, dtype=np.int64)
+        self._move_src = np.zeros(self.capacity, dtype=np.int64)
+        self._move_dst = np.zeros(self.capacity, dtype=np.int64)
+        self._removal = np.zeros(self.capacity, dtype=np.int64)
+
+    # ------------------------------------------------------------------ fields
+    def add_field(self, name: str, shape=(), dtype=np.float64) -> np.ndarray:
+        """Register a per-particle array (reordered, retired and snapshotted with the rest)."""
+        if name not in self._spec:
+            self._spec[name] = (tuple(shape), dtype)
+            self.arrays[name] = np.zeros((self.capacity,) + tuple(shape), dtype=dtype)
+            self._spare[name] = np.zeros_like(self.arrays[name])
+        return self.arrays[name]
+
+    def __getattr__(self, name):
+        arrays = self.__dict__.get("arrays")
+        if arrays is not None and name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    def views(self) -> dict[str, np.ndarray]:
+        """Alive rows of the public fields (views, no copy; valid until the next step)."""
+        n = self.n
+        return {name: self.arrays[name][:n] for name in self.PUBLIC}
+
+    def grow(self, capacity: int) -> None:
+        """Enlarge the pool (between steps only: it allocates)."""
+        if capacity <= self.capacity:
+            return
+        for name, a in self.arrays.items():
+            b = np.zeros((capacity,) + a.shape[1:], dtype=a.dtype)
+            b[: self.n] = a[: self.n]
+            self.arrays[name] = b
+            self._spare[name] = np.zeros_like(b)
+        self.capacity = capacity
+        self._order_spare = np.zeros(capacity, dtype=np.int64)
+        self._move_src = np.zeros(capacity, dtype=np.int64)
+        self._move_dst = np.zeros(capacity, dtype=np.int64)
+        self._removal = np.zeros(capacity, dtype=np.int64)
+
+    # ------------------------------------------------------------------ bulk operations
+    def reorder(self, order: np.ndarray) -> None:
+        """Permute the alive rows: new row k is old row order[k] (double-buffered, no allocation)."""
+        n = self.n
+        for name, a in self.arrays.items():
+            spare = self._spare[name]
+            if a.ndim == 2:
+                _gather_2d(a, order, n, spare)
+            else:
+                _gather_1d(a, order, n, spare)
+            self.arrays[name], self._spare[name] = spare, a
+
+    def remove_rows(self, rows_desc: np.ndarray) -> None:
+        """Retire the given rows (strictly descending); their ids join the free list."""
+        for r in rows_desc:
+            self.free_ids.append(int(self.arrays["id"][r]))
+        moves, n = _removal_moves(rows_desc, self.n, self._move_src, self._move_dst)
+        if moves:
+            for a in self.arrays.values():
+                _apply_moves(a, self._move_src, self._move_dst, moves)
+        self.n = n
+
+    def expired_rows(self, lifetime: float) -> np.ndarray:
+        """Rows of emitted particles older than ``lifetime`` [s], descending."""
+        count = _expired(self.arrays["age"], self.arrays["kind"], self.n, lifetime, self._removal)
+        return self._removal[:count]
+
+    def append(self, position, velocity, mass: float, kind: int) -> int:
+        """Add one particle at row n, reusing the oldest free id first; returns its row."""
+        i = self.n
+        if i >= self.capacity:
+            raise IndexError("particle pool full")
+        pid = self.free_ids.popleft() if self.free_ids else self._new_id()
+        a = self.arrays
+        a["position"][i] = position
+        a["velocity"][i] = velocity
+        a["acceleration"][i] = 0.0
+        a["density"][i] = 0.0
+        a["pressure"][i] = 0.0
+        a["mass"][i] = mass
+        a["age"][i] = 0.0
+        a["id"][i] = pid
+        a["kind"][i] = kind
+        for name in self._spec:
+            if name not in self.BASE_FIELDS:
+                a[name][i] = 0
+        self.n = i + 1
+        return i
+
+    def _new_id(self) -> int:
+        pid = self.next_id
+        self.next_id += 1
+        return pid
+
+    # ------------------------------------------------------------------ snapshots (for rollback)
+    def snapshot(self) -> dict:
+        """Copy of the alive rows and bookkeeping (allocates; a rollback guard may keep one buffer)."""
+        n = self.n
+        return {"n": n, "next_id": self.next_id, "free_ids": list(self.free_ids),
+                "arrays": {k: a[:n].copy() for k, a in self.arrays.items()}}
+
+    def restore(self, snap: dict) -> None:
+        n = snap["n"]
+        if n > self.capacity:
+            self.grow(n)
+        for k, a in snap["arrays"].items():
+            self.arrays[k][:n] = a
+        self.n = n
+        self.next_id = snap["next_id"]
+        self.free_ids = deque(snap["free_ids"])
