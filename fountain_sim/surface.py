@@ -195,24 +195,40 @@ def reconstruct_surface(positions: np.ndarray, particle_spacing: float,
     field = np.zeros(tuple(shape), np.float32)  # calloc: only the pages the splat touches are allocated
     active = np.zeros(tuple((shape - 2) // BLOCK + 1), np.bool_)
     _splat(points, origin, cell, radius, field, active, BLOCK)
-    level = settings.iso * rest_kernel_sum(settings.smoothing)
-    nudge = 1e-3 * level
     stage["splat"] = time.perf_counter() - t0
 
+    mesh = mesh_field(field, settings.iso * rest_kernel_sum(settings.smoothing), active, stage)
+    if mesh is None:
+        return None
+    vertices, triangles, normals = mesh
+    vertices = (origin + cell * vertices).astype(np.float32)
+    return SurfaceMesh(vertices, triangles, normals.astype(np.float32), water, tuple(int(s) for s in shape),
+                       cell, stage)
+
+
+def mesh_field(field: np.ndarray, level: float, active: np.ndarray | None = None, stage: dict | None = None):
+    """The iso-surface field = ``level`` of a grid ``field`` that is larger inside, welded into one mesh.
+
+    active: bool per BLOCK^3-cube block (blocks not marked are skipped); None: every block.
+    Returns (vertices (V,3) in grid-index units, triangles (T,3) uint32 counter-clockwise seen from
+    outside, unit outward normals (V,3)), or None if the level is crossed nowhere. ``stage`` gets the
+    wall seconds of 'march' and 'weld'.
+    """
+    stage = {} if stage is None else stage
+    if active is None:
+        active = np.ones(tuple((np.array(field.shape) - 2) // BLOCK + 1), np.bool_)
+    nudge = 1e-3 * abs(level)
     t0 = time.perf_counter()
     keys, triangles = _march_blocks(field, active, level, nudge)
     stage["march"] = time.perf_counter() - t0
     if triangles.shape[0] == 0:
         return None
-
     t0 = time.perf_counter()
     edges, vertex_of = np.unique(keys, return_inverse=True)
     vertices, normals = _place_vertices(edges, field, level, nudge)
-    vertices = (origin + cell * vertices).astype(np.float32)
     triangles = vertex_of.reshape(-1)[triangles].astype(np.uint32)
     stage["weld"] = time.perf_counter() - t0
-    return SurfaceMesh(vertices, triangles, normals.astype(np.float32), water, tuple(int(s) for s in shape),
-                       cell, stage)
+    return vertices, triangles, normals
 
 
 @njit(cache=True)
