@@ -1,0 +1,84 @@
+"""Shared helpers for the ROS tests: a real rclpy node in the test process (``ros``) that subscribes,
+calls services and sets parameters the way ``ros2 param set`` does, on the session's DDS domain."""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import pytest
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile
+
+from fountain_sim.ros.params import parse_yaml_value
+
+
+class RosClient:
+    """One test-side node with a single-threaded executor; everything waits by spinning it."""
+
+    def __init__(self):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node("fountain_test_client", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def close(self):
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+    def spin_until(self, done: Callable[[], Any], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        return bool(done())
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def collect(self, msg_type, topic: str, qos: QoSProfile | int = 10) -> list:
+        """Subscribe; received messages are appended to the returned list."""
+        received: list = []
+        self.node.create_subscription(msg_type, topic, received.append, qos)
+        return received
+
+    def call(self, srv_type, name: str, request, timeout: float = 30.0):
+        client = self.node.create_client(srv_type, name)
+        assert self.spin_until(client.service_is_ready, timeout), f"service {name} never appeared"
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout), f"service {name} did not answer within {timeout} s"
+        return future.result()
+
+    def params(self, node_name: str, timeout: float = 30.0) -> AsyncParameterClient:
+        client = AsyncParameterClient(self.node, node_name)
+        assert client.wait_for_services(timeout_sec=timeout), f"no parameter services for {node_name}"
+        return client
+
+    def _wait(self, future, timeout: float = 30.0):
+        assert self.spin_until(future.done, timeout), "parameter service did not answer"
+        return future.result()
+
+    def set_param(self, node_name: str, name: str, text: str):
+        """``ros2 param set NODE NAME TEXT``: the value parsed as YAML; returns SetParametersResult."""
+        value = parse_yaml_value(text)
+        response = self._wait(self.params(node_name).set_parameters([Parameter(name, value=value)]))
+        return response.results[0]
+
+    def get_param(self, node_name: str, name: str) -> Any:
+        response = self._wait(self.params(node_name).get_parameters([name]))
+        return rclpy.parameter.parameter_value_to_python(response.values[0])
+
+    def list_params(self, node_name: str) -> list[str]:
+        return list(self._wait(self.params(node_name).list_parameters()).result.names)
+
+    def describe(self, node_name: str, names: list[str]) -> list:
+        return list(self._wait(self.params(node_name).describe_parameters(names)).descriptors)
+
+
+@pytest.fixture
+def ros():
+    client = RosClient()
+    yield client
+    client.close()
