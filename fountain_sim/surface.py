@@ -50,7 +50,7 @@ _GROUP = SettingGroup(SURFACE_SETTINGS)
 #: Marching cubes runs on cubes of BLOCK^3 cells at a time (a 33^3 float32 copy, 144 kB).
 BLOCK = 32
 #: Refuse grids above this many points (the field is allocated lazily, but indices must stay sane).
-MAX_GRID_POINTS = 2_000_000_000
+MAX_GRID_POINTS = 500_000_000
 
 
 @dataclass(frozen=True)
@@ -219,13 +219,13 @@ def mesh_field(field: np.ndarray, level: float, active: np.ndarray | None = None
         active = np.ones(tuple((np.array(field.shape) - 2) // BLOCK + 1), np.bool_)
     nudge = 1e-3 * abs(level)
     t0 = time.perf_counter()
-    keys, triangles = _march_blocks(field, active, level, nudge)
+    keys, triangles, inner = _march_blocks(field, active, level, nudge)
     stage["march"] = time.perf_counter() - t0
     if triangles.shape[0] == 0:
         return None
     t0 = time.perf_counter()
-    edges, vertex_of = np.unique(keys, return_inverse=True)
-    vertices, normals = _place_vertices(edges, field, level, nudge)
+    unique_keys, vertex_of = np.unique(keys, return_inverse=True)
+    vertices, normals = _place_vertices(unique_keys, field, level, nudge, inner)
     triangles = vertex_of.reshape(-1)[triangles].astype(np.uint32)
     stage["weld"] = time.perf_counter() - t0
     return vertices, triangles, normals
@@ -265,81 +265,128 @@ def _splat(points, origin, cell, radius, field, active, block):
                     active[bi, bj, bk] = True
 
 
-def _nudged(values: np.ndarray, level: float, nudge: float) -> np.ndarray:
-    """Move values within ``nudge`` of ``level`` to level +- nudge (same side): no vertex then falls
-    within ~1e-4 cells of a grid point, so every vertex names exactly one grid edge."""
-    near = np.abs(values - level) < nudge
-    if near.any():
-        values = values.copy()
-        values[near] = np.where(values[near] >= level, level + nudge, level - nudge)
-    return values
-
-
 def _march_blocks(field: np.ndarray, active: np.ndarray, level: float, nudge: float):
     """Marching cubes over each active block (its cubes only, so every cube is meshed once).
 
-    Returns, per output vertex, the key of its grid edge ((i*ny + j)*nz + k)*3 + axis, and the
-    triangles (T,3) as indices into those keys, wound counter-clockwise seen from outside.
+    Returns a key per output vertex, the triangles (T,3) as indices into those keys (wound
+    counter-clockwise seen from outside), and the grid-index positions (M,3) of the inner vertices.
+    A vertex on a grid edge gets the edge's key ((i*ny + j)*nz + k)*3 + axis, shared by the blocks on
+    both sides; an inner vertex (MC33 adds one inside some cubes, Lewiner et al. 2003) belongs to one
+    cube only and gets the key 3*nx*ny*nz + its row in the positions.
     """
     nx, ny, nz = field.shape
-    keys, triangles, count = [], [], 0
-    for bi, bj, bk in np.argwhere(active):
-        lo = np.array([bi, bj, bk]) * BLOCK
-        hi = np.minimum(lo + BLOCK + 1, field.shape)
-        sub = field[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
-        if np.min(sub.shape) < 2 or sub.max() <= level or sub.min() >= level:
+    verts, origins, triangles, count = [], [], [], 0
+    for lo in np.argwhere(active) * BLOCK:
+        shape = tuple(np.minimum(lo + BLOCK + 1, field.shape) - lo)
+        if min(shape) < 2:
             continue
-        sub = _nudged(np.ascontiguousarray(sub), level, nudge)
+        sub, crossing = np.empty(shape, np.float32), np.empty(shape, np.bool_)
+        if not _copy_block(field, lo[0], lo[1], lo[2], level, nudge, sub, crossing):
+            continue
         # 'ascent' keeps the raw Lewiner winding, which is counter-clockwise outside for a field
         # that is larger inside (checked by the positive volume in tests/test_surface.py).
-        verts, faces, _, _ = marching_cubes(sub, level, gradient_direction="ascent")
-        axis = np.argmax(np.abs(verts - np.round(verts)), axis=1)
-        start = np.round(verts).astype(np.int64)
-        rows = np.arange(verts.shape[0])
-        start[rows, axis] = np.floor(verts[rows, axis]).astype(np.int64)
-        start += lo
-        keys.append(((start[:, 0] * ny + start[:, 1]) * nz + start[:, 2]) * 3 + axis)
+        v, faces, _, _ = marching_cubes(sub, level, gradient_direction="ascent", mask=crossing)
+        verts.append(v)
+        origins.append(np.broadcast_to(lo, v.shape))
         triangles.append(faces + count)
-        count += verts.shape[0]
-    if not keys:
-        return np.zeros(0, np.int64), np.zeros((0, 3), np.int64)
-    return np.concatenate(keys), np.concatenate(triangles)
+        count += v.shape[0]
+    if not verts:
+        return np.zeros(0, np.int64), np.zeros((0, 3), np.int64), np.zeros((0, 3))
+    verts = np.concatenate(verts).astype(np.float64)
+    origins = np.concatenate(origins)
+    # An edge vertex has integer coordinates but along its edge, where it is at least ~1e-4 cells
+    # from an integer (thanks to the nudge); its edge starts at the floor there.
+    off_grid = verts != np.round(verts)
+    on_edge = off_grid.sum(axis=1) == 1
+    axis = np.argmax(off_grid, axis=1)
+    start = np.round(verts).astype(np.int64)
+    rows = np.arange(verts.shape[0])
+    start[rows, axis] = np.floor(verts[rows, axis]).astype(np.int64)
+    start += origins
+    keys = ((start[:, 0] * ny + start[:, 1]) * nz + start[:, 2]) * 3 + axis
+    inner = verts[~on_edge] + origins[~on_edge]
+    keys[~on_edge] = 3 * nx * ny * nz + np.arange(inner.shape[0])
+    return keys, np.concatenate(triangles), inner
 
 
 @njit(cache=True)
-def _place_vertices(edges, field, level, nudge):
-    """Grid-index positions (V,3) of the vertices on ``edges`` and their unit outward normals -grad(phi):
-    linear interpolation along the edge, of the values and of the central-difference gradients at its ends."""
+def _copy_block(field, i0, j0, k0, level, nudge, out, crossing):
+    """Copy field[i0:, j0:, k0:] into ``out`` with values near the level nudged (``_nudge``), and mark in
+    ``crossing`` the cubes with corners on both sides of the level: True at both their lower and upper
+    corner, as marching_cubes' mask gates a cube by one of them (0.26 by the upper one, undocumented).
+    Returns False if no cube crosses (the block holds no surface)."""
+    n0, n1, n2 = out.shape
+    above = np.empty(out.shape, np.uint8)
+    for i in range(n0):
+        for j in range(n1):
+            for k in range(n2):
+                value = _nudge(field[i0 + i, j0 + j, k0 + k], level, nudge)
+                out[i, j, k] = value
+                above[i, j, k] = value > level
+    crossing[:] = False
+    found = False
+    for i in range(n0 - 1):
+        for j in range(n1 - 1):
+            for k in range(n2 - 1):
+                corners = (above[i, j, k] + above[i + 1, j, k] + above[i, j + 1, k] + above[i + 1, j + 1, k]
+                           + above[i, j, k + 1] + above[i + 1, j, k + 1] + above[i, j + 1, k + 1]
+                           + above[i + 1, j + 1, k + 1])
+                if 0 < corners < 8:
+                    crossing[i, j, k] = crossing[i + 1, j + 1, k + 1] = found = True
+    return found
+
+
+@njit(cache=True)
+def _place_vertices(keys, field, level, nudge, inner):
+    """Grid-index positions (V,3) of the vertices with ``keys`` (see ``_march_blocks``) and their unit
+    outward normals -grad(phi). An edge vertex is placed by linear interpolation of the field along its
+    edge, so both blocks of a shared edge agree exactly; an inner vertex keeps its position. The gradient
+    is the trilinear interpolation of central differences at the grid points around the vertex."""
     nx, ny, nz = field.shape
-    positions = np.empty((edges.shape[0], 3))
-    normals = np.empty((edges.shape[0], 3))
-    start = np.empty(3, np.int64)
-    end = np.empty(3, np.int64)
-    for v in range(edges.shape[0]):
-        axis = edges[v] % 3
-        flat = edges[v] // 3
-        start[0], start[1], start[2] = flat // (ny * nz), (flat // nz) % ny, flat % nz
-        end[:] = start
-        end[axis] += 1
-        f0 = _nudge(field[start[0], start[1], start[2]], level, nudge)
-        f1 = _nudge(field[end[0], end[1], end[2]], level, nudge)
-        t = (level - f0) / (f1 - f0)
-        length = 0.0
-        for a in range(3):
-            positions[v, a] = start[a] + (t if a == axis else 0.0)
-            g = ((1.0 - t) * _difference(field, start[0], start[1], start[2], a)
-                 + t * _difference(field, end[0], end[1], end[2], a))
-            normals[v, a] = -g
-            length += g * g
-        length = max(math.sqrt(length), 1e-30)
-        for a in range(3):
-            normals[v, a] /= length
+    positions = np.empty((keys.shape[0], 3))
+    normals = np.empty((keys.shape[0], 3))
+    base = 3 * nx * ny * nz
+    for v in range(keys.shape[0]):
+        if keys[v] >= base:
+            positions[v] = inner[keys[v] - base]
+        else:
+            axis = keys[v] % 3
+            flat = keys[v] // 3
+            start = (flat // (ny * nz), (flat // nz) % ny, flat % nz)
+            end = (start[0] + (axis == 0), start[1] + (axis == 1), start[2] + (axis == 2))
+            f0 = _nudge(field[start[0], start[1], start[2]], level, nudge)
+            f1 = _nudge(field[end[0], end[1], end[2]], level, nudge)
+            t = (level - f0) / (f1 - f0)
+            for a in range(3):
+                positions[v, a] = start[a] + (t if a == axis else 0.0)
+        _outward_normal(field, positions[v], normals[v])
     return positions, normals
+
+
+@njit(cache=True)
+def _outward_normal(field, at, out):
+    """out = -grad(field) / |grad(field)| at grid-index point ``at``, trilinear in the corner gradients."""
+    i0 = min(int(math.floor(at[0])), field.shape[0] - 2)
+    j0 = min(int(math.floor(at[1])), field.shape[1] - 2)
+    k0 = min(int(math.floor(at[2])), field.shape[2] - 2)
+    fx, fy, fz = at[0] - i0, at[1] - j0, at[2] - k0
+    out[:] = 0.0
+    for c in range(8):
+        di, dj, dk = c & 1, c >> 1 & 1, c >> 2 & 1
+        w = (fx if di else 1.0 - fx) * (fy if dj else 1.0 - fy) * (fz if dk else 1.0 - fz)
+        if w == 0.0:
+            continue
+        for a in range(3):
+            out[a] -= w * _difference(field, i0 + di, j0 + dj, k0 + dk, a)
+    length = max(math.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2), 1e-30)
+    for a in range(3):
+        out[a] /= length
 
 
 @njit(cache=True, inline="always")
 def _nudge(value, level, nudge):
-    """The scalar form of ``_nudged``."""
+    """Move a value within ``nudge`` of ``level`` to level +- nudge (same side): no vertex then falls
+    within ~1e-4 cells of a grid point, so every vertex names exactly one grid edge."""
     if abs(value - level) < nudge:
         return level + nudge if value >= level else level - nudge
     return value

@@ -143,3 +143,13 @@ def test_grid_values_exactly_at_the_level_still_weld_closed():
     assert mesh.is_closed()
     assert mesh.volume() == pytest.approx(34.0 ** 3, rel=2e-3)
     assert mesh.volume() > 34.0 ** 3
+
+
+def test_disordered_particles_give_a_closed_mesh():
+    """Uniformly random particles (splashing water is far from a lattice) make a rough field where
+    marching cubes 33 adds vertices inside cubes; those must not be welded to edge vertices."""
+    points = np.random.default_rng(1).uniform(-0.3, 0.3, (20000, 3))
+    mesh = reconstruct_surface(points, SPACING)
+    assert mesh.is_closed()
+    assert mesh.volume() > 0
+    assert np.isfinite(mesh.normals).all()
