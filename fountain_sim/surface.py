@@ -13,12 +13,12 @@ Method (no ROS, no Rerun; the bridge node calls ``reconstruct_surface`` at its o
    and n0 the same sum over a full cubic lattice of the particle spacing. So phi = 1 inside water at
    rest spacing, 0 far away, and about 1/2 on a flat free surface (the colour field of
    Mueller et al. 2003, normalised to the rest number density).
-3. Mesh: the iso-surface phi = ``surface.iso`` is extracted with marching cubes (Lewiner et al. 2003,
-   ``skimage.measure.marching_cubes``), block by block over the blocks that particles touch, so the
-   empty parts of a tall bounding box (jets) cost nothing. Vertices are identified by their grid edge,
-   which welds the blocks into one watertight mesh; each vertex is then placed on its edge by linear
-   interpolation of the global field, and its normal is -grad phi (central differences at the two
-   edge ends, interpolated the same way): smooth and pointing out of the water.
+3. Mesh: the iso-surface phi = ``surface.iso`` is extracted with marching cubes 33 (Lewiner et al. 2003,
+   ``skimage.measure.marching_cubes``), block by block over the blocks that particles touch, and inside
+   a block only over the cubes the level crosses, so the empty parts of a tall bounding box (jets) cost
+   nothing. Vertices are identified by their grid edge, which welds the blocks into one watertight mesh;
+   each is placed on its edge by linear interpolation of the global field. Normals are -grad phi
+   (central differences on the grid, interpolated trilinearly to the vertex): smooth, pointing out.
 """
 from __future__ import annotations
 
@@ -121,10 +121,11 @@ def water_mask(positions: np.ndarray, radius: float, min_cluster: int) -> np.nda
     n = positions.shape[0]
     if n == 0:
         return np.zeros(0, bool)
+    span = np.floor((positions.max(axis=0) - positions.min(axis=0)) / radius) + 3
+    if float(np.prod(span)) > 2.0 ** 62:
+        raise ValueError(f"positions: the particles span {span} cells of {radius:g} m; coordinates are broken")
     cells = np.floor((positions - positions.min(axis=0)) / radius).astype(np.int64) + 1  # +1: no wrap-around
     dims = cells.max(axis=0) + 2
-    if float(np.prod(dims.astype(np.float64))) > 2.0 ** 62:
-        raise ValueError(f"positions: the particles span {dims} cells of {radius:g} m; coordinates are broken")
     keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
     occupied, cell_of, count = np.unique(keys, return_inverse=True, return_counts=True)
     rows, cols = [np.arange(occupied.size)], [np.arange(occupied.size)]
