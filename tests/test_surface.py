@@ -1,11 +1,15 @@
 """Water-surface reconstruction (fountain_sim.surface) on particle sets whose surface is known exactly."""
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from fountain_sim.settings import SettingError
-from fountain_sim.surface import BLOCK, SURFACE_SETTINGS, SurfaceMesh, SurfaceSettings, mesh_field, reconstruct_surface
+from fountain_sim.surface import (BLOCK, SURFACE_SETTINGS, SurfaceMesh, SurfaceSettings, mesh_field,
+                                  reconstruct_surface)
 
 SPACING = 0.02  # [m], the scenes' default
 
@@ -153,3 +157,18 @@ def test_disordered_particles_give_a_closed_mesh():
     assert mesh.is_closed()
     assert mesh.volume() > 0
     assert np.isfinite(mesh.normals).all()
+
+
+def test_benchmark_runs_and_rejects_bad_settings():
+    """``fountain_bench surface`` as a real process: one row per set; an out-of-range setting is a clear error."""
+    run = [sys.executable, "-c", "import sys; from fountain_sim.bench import main; sys.exit(main(sys.argv[1:]))",
+           "surface", "--particles", "3000", "--repeats", "1"]
+    done = subprocess.run(run, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    header, row = done.stdout.strip().splitlines()[-2:]
+    assert "ms/mesh" in header and "grid" in header
+    particles, _, water, grid, triangles, ms = row.split()[:6]
+    assert 2500 < int(particles) < 3500 and 0 < int(water) < int(particles) and int(triangles) > 0
+    assert len(grid.split("x")) == 3 and float(ms) > 0
+    bad = subprocess.run(run + ["--iso", "2"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "surface.iso" in bad.stderr and "allowed" in bad.stderr

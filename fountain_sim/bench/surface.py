@@ -8,10 +8,12 @@ that the set has about the requested number of particles. Lattice positions get 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
 
+from fountain_sim.settings import SettingError
 from fountain_sim.surface import SURFACE_SETTINGS, SurfaceSettings, reconstruct_surface
 
 BASIN_RADIUS, BASIN_DEPTH = 0.5, 0.1  # [m]
@@ -53,20 +55,24 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fountain_bench surface", description=__doc__.splitlines()[0])
     parser.add_argument("--particles", type=int, nargs="+", default=[10_000, 50_000])
     parser.add_argument("--repeats", type=int, default=10, help="meshes per set; the median is printed")
-    for s in SURFACE_SETTINGS:
-        parser.add_argument(f"--{s.key.split('.')[1].replace('_', '-')}", type=float if s.kind == "float" else int,
-                            default=s.default, help=f"{s.description} (default {s.default})")
-    args = parser.parse_args(argv)
-    settings = SurfaceSettings(resolution=args.resolution, iso=args.iso, smoothing=args.smoothing,
-                               min_cluster=args.min_cluster)
+    for s in SURFACE_SETTINGS:  # --resolution, --iso, ...: one option per declared setting
+        parser.add_argument(f"--{s.key.removeprefix('surface.').replace('_', '-')}", dest=s.key,
+                            type=float if s.kind == "float" else int, default=s.default,
+                            help=f"{s.description} (default {s.default})")
+    args = vars(parser.parse_args(argv))
+    try:
+        settings = SurfaceSettings.from_values({s.key: args[s.key] for s in SURFACE_SETTINGS})
+    except SettingError as error:
+        print(f"fountain_bench surface: {error}", file=sys.stderr)
+        return 2
     reconstruct_surface(fountain_particles(0.04), 0.04, settings)  # compile (or load the numba cache)
     print(f"{'particles':>9} {'spacing_m':>9} {'water':>7} {'grid':>15} {'triangles':>9} {'ms/mesh':>8}  "
           "stages ms (clusters/splat/march/weld)")
-    for count in args.particles:
+    for count in args["particles"]:
         spacing = spacing_for(count)
         positions = fountain_particles(spacing).astype(np.float32)
         times, stages = [], []
-        for _ in range(args.repeats):
+        for _ in range(args["repeats"]):
             t0 = time.perf_counter()
             mesh = reconstruct_surface(positions, spacing, settings)
             times.append(time.perf_counter() - t0)
