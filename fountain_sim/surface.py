@@ -36,12 +36,13 @@ from skimage.measure import marching_cubes
 from fountain_sim.settings import Setting, SettingGroup
 
 SURFACE_SETTINGS = (
-    Setting("surface.resolution", "float", 2.0, "grid cells per particle spacing (cell = spacing / this)",
-            minimum=0.5, maximum=8.0),
+    Setting("surface.resolution", "float", 2.0, "grid cells per particle spacing (cell = spacing / this; "
+            "splat cost grows as (resolution x smoothing)^3)", minimum=0.5, maximum=4.0),
     Setting("surface.iso", "float", 0.5, "iso level as a fraction of the rest particle density "
             "(0.5: a flat surface lies half a spacing above the top particle layer)",
             minimum=0.05, maximum=0.95),
-    Setting("surface.smoothing", "float", 2.0, "kernel radius in particle spacings", minimum=1.0, maximum=4.0),
+    Setting("surface.smoothing", "float", 2.0, "kernel radius in particle spacings (larger: smoother, rounder)",
+            minimum=1.0, maximum=3.0),
     Setting("surface.min_cluster", "int", 20, "smaller particle clusters are spray, drawn as points only",
             minimum=1, maximum=1_000_000_000),
 )
@@ -102,6 +103,8 @@ class SurfaceMesh:
     def is_closed(self) -> bool:
         """True if every edge is shared by exactly two triangles, traversed once in each direction."""
         t = self.triangles.astype(np.int64)
+        if t.shape[0] == 0:
+            return False
         directed = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
         n = max(int(t.max()) + 1, 1)
         forward = directed[:, 0] * n + directed[:, 1]
@@ -157,13 +160,17 @@ def rest_kernel_sum(smoothing: float) -> float:
 
 
 def reconstruct_surface(positions: np.ndarray, particle_spacing: float,
-                        settings: SurfaceSettings | None = None) -> SurfaceMesh | None:
+                        settings: SurfaceSettings | Mapping[str, Any] | None = None) -> SurfaceMesh | None:
     """The water surface of ``positions`` (N,3) [m] for particles ``particle_spacing`` [m] apart.
 
+    settings: SurfaceSettings, or a mapping {'surface.iso': ..., ...} (validated the same way).
     Returns None when there is nothing to mesh: no particles, only spray, or no point above the iso level.
     Non-finite positions are ignored (treated as spray).
     """
-    settings = settings or SurfaceSettings()
+    if settings is None:
+        settings = SurfaceSettings()
+    elif not isinstance(settings, SurfaceSettings):
+        settings = SurfaceSettings.from_values(settings)
     positions = np.asarray(positions)
     if positions.ndim != 2 or positions.shape[1] != 3 or not np.issubdtype(positions.dtype, np.number):
         raise ValueError(f"positions: expected an (N, 3) array of numbers, got shape {positions.shape} "

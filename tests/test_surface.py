@@ -126,6 +126,11 @@ def test_settings_are_the_declared_ones():
     assert [s.key for s in SURFACE_SETTINGS] == [f"surface.{name}" for name in vars(SurfaceSettings())]
     assert SurfaceSettings.from_values({s.key: s.default for s in SURFACE_SETTINGS}) == SurfaceSettings()
     assert SurfaceSettings.from_values({"surface.iso": 0.4}).iso == 0.4
+    points, _ = ball(6)
+    assert reconstruct_surface(points, SPACING, {"surface.iso": 0.3}).volume() > reconstruct_surface(
+        points, SPACING, SurfaceSettings(iso=0.7)).volume()
+    with pytest.raises(SettingError, match="surface.resolution"):
+        reconstruct_surface(points, SPACING, {"surface.resolution": 100.0})
     with pytest.raises(SettingError, match=r"surface\.iso.*allowed"):
         SurfaceSettings(iso=1.5)
     with pytest.raises(SettingError, match="surface.min_cluster"):
