@@ -68,7 +68,7 @@ from . import (CLOCK_TOPIC, FIRST_CLOUD_LOG, GEOMETRY_TOPIC, PARTICLE_MARKER_NS,
 #: The node's own settings; they become ROS parameters exactly as the engine's do.
 NODE_SETTINGS = SettingGroup([
     Setting("scene", "str", "fountain", "scene to run: a built-in name or a path to a scene YAML file; "
-            "setting it loads that scene (as ~/load_scene does)"),
+            "setting it to another one loads that scene (as ~/load_scene does)"),
     Setting("seed", "int", 0, "random seed of the simulation (used when a scene loads or resets)",
             minimum=0, maximum=2 ** 31 - 1, live=False),
     Setting("paused", "bool", False, "hold the simulation (stats are still published; ~/pause sets it)"),
@@ -223,24 +223,31 @@ class SimNode(Node):
             checked = []
             for p in parameter_list:
                 setting = self._setting(p.name)
-                if setting is None:  # not ours (use_sim_time) or undeclared: rclpy's own rules
-                    checked.append(p)
+                if setting is None:  # not ours (use_sim_time, ...) or undeclared: rclpy's own rules,
+                    if not (self.has_parameter(p.name) and self.describe_parameter(p.name).read_only
+                            and self.get_parameter(p.name).value == p.value):  # but no-op sets succeed
+                        checked.append(p)
                     continue
                 try:
+                    value = params.coerce(setting, p)
                     if not setting.live:
+                        if value.value == self.get_parameter(p.name).value:
+                            continue  # setting it to what it is changes nothing (a dump loads back)
                         raise SettingError(p.name, "is read-only: fixed when the scene loads",
                                            "set it in the scene or a --params-file, then load the scene")
-                    checked.append(params.coerce(setting, p))
+                    checked.append(value)
                 except SettingError as e:
                     return SetParametersResult(successful=False, reason=str(e))
+            if not checked:
+                return SetParametersResult(successful=True)
             return super().set_parameters_atomically(checked)
 
     def _on_set(self, parameter_list: list[Parameter]) -> SetParametersResult:
         """Apply validated values: node settings now, a scene load waits for the build, engine settings queued."""
         if self._syncing:
             return SetParametersResult(successful=True)
-        scene = [p for p in parameter_list if p.name == "scene"]
-        if scene:
+        scene = [p for p in parameter_list if p.name == "scene" and p.value != self._cfg["scene"]]
+        if scene:  # (the same value again changes nothing: ~/reset restarts, ~/load_scene reloads)
             ok, message = self._load(lambda: self._Scene.load(scene[0].value))
             if not ok:
                 return SetParametersResult(successful=False, reason=message)
