@@ -13,8 +13,8 @@ of its own, so parameter calls are still answered meanwhile.
 
 Topics (names in ``fountain_sim.ros``) and QoS. Every publisher is RELIABLE: a reliable writer
 matches both reliable readers (RViz2's default) and best-effort ones (sensor-data QoS).
-- ``/fountain/particles`` sensor_msgs/PointCloud2 at ``publish_rate`` (only when the state changed),
-  VOLATILE, KEEP_LAST 1 (only the newest cloud matters). Layout: ``pointcloud.FIELDS``,
+- ``/fountain/particles`` sensor_msgs/PointCloud2 at ``publish_rate`` when the state changed (once a
+  second when it did not, e.g. paused, for late joiners), VOLATILE, KEEP_LAST 1 (only the newest cloud matters). Layout: ``pointcloud.FIELDS``,
   stamp = simulation time, frame ``frame_id``.
 - ``/fountain/stats`` fountain_msgs/SimStats at ``stats_rate``, VOLATILE, KEEP_LAST 10.
 - ``/clock`` rosgraph_msgs/Clock with each cloud period, when ``publish_clock``; VOLATILE, KEEP_LAST 1.
@@ -86,6 +86,8 @@ NODE_SETTINGS = SettingGroup([
 
 #: The simulation never owes more than this much wall time of stepping: beyond it, it falls behind.
 MAX_LAG_S = 0.1
+#: An unchanged state (paused) is published again this often, for subscribers that joined since [s].
+REPUBLISH_S = 1.0
 #: Longest a scene build may take before ~/load_scene gives up waiting (the first build compiles).
 BUILD_TIMEOUT_S = 600.0
 
@@ -410,7 +412,7 @@ class SimNode(Node):
             self.get_logger().info(f"building scene {self._scene.name!r} (the first run compiles the numba "
                                    "kernels, which can take a minute)")
             self._build(self._scene)
-            self._published = -1
+            self._published, self._published_at = -1, 0.0
             self._next_cloud = self._next_stats = time.monotonic()
             self._first_cloud = True
             self._behind_log = 0.0
@@ -459,7 +461,8 @@ class SimNode(Node):
         if now >= self._next_cloud:
             self._next_cloud = max(self._next_cloud + 1.0 / cfg["publish_rate"], now)
             header = Header(stamp=stamp(sim.time), frame_id=cfg["frame_id"])
-            if self._version != self._published:
+            if self._version != self._published or now - self._published_at >= REPUBLISH_S:
+                self._published_at = now
                 s = sim.state
                 self._pub_cloud.publish(pointcloud.encode(header, s["positions"], s["velocities"], s["density"],
                                                           s["pressure"], s["age"]))
