@@ -1,0 +1,403 @@
+"""``fountain_bench peers``: our solvers against SPlisHSPlasH on its own dam break, back to back.
+
+The case is SPlisHSPlasH's packaged dam break scaled to particle radius 0.015 m
+(``fountain_sim/scenes/peers_dam_break.yaml``: 32,768 particles, 4 x 3 x 1.5 m box, support 0.06 m,
+viscosity 0.01). The SPlisHSPlasH scene JSON is generated from that scene at run time (y-up, in
+``build/peers/``, where SPlisHSPlasH also caches its boundary volume maps), so both sides run the same
+geometry. Pairs: DFSPH at SPlisHSPlasH's packaged tolerance (mean density error 0.05 %, CFL time step)
+and WCSPH at stiffness 50,000 Pa, gamma 7, fixed 0.5 ms step.
+
+For each run: wall seconds per simulated second, ms per step, mean time step, particle-steps per
+second, solver iterations per step, and the mean and worst over steps of the average density
+compression (mean over particles of max(rho/rho0 - 1, 0), taken at each step's density pass),
+then ours / theirs. Only the steps are timed (not scene set-up, compilation or volume-map builds).
+
+SPlisHSPlasH lives in a venv of its own (``launch_scripts/install_peers``, or ``--install``) and runs
+in a child process of it (``--worker``), with the system ``libGLdispatch.so.0`` preloaded (its
+wheel segfaults on import without it on Debian). Both sides get the same thread count.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+PEERS_VENV = ROOT / ".venv-peers"
+CACHE = ROOT / "build" / "peers"
+CASE = "peers_dam_break"
+#: SPlisHSPlasH settings of the two pairs; ours are overrides of the case scene
+PEER_METHOD = {"dfsph": 4, "wcsph": 0}
+OURS = {
+    "dfsph": {"solver": "dfsph", "time.cfl": 0.4, "time.dt_max": 0.005},
+    "wcsph": {},  # the case scene is the WCSPH pair as it stands
+}
+#: DFSPH tolerances, as SPlisHSPlasH's packaged scene has them (maxError 0.05 %, maxErrorV 0.1 %,
+#: maxIterations 100): its divergence error is mean(D rho/Dt / rho0) * dt, as ours
+DFSPH_TOLERANCE = {"density_tolerance": 0.0005, "divergence_tolerance": 0.001, "max_iterations": 100}
+COLUMNS = ("wall_per_sim_s", "ms_per_step", "mean_dt_ms", "particle_steps_per_s", "iterations",
+           "compression_mean_pct", "compression_worst_pct")
+README_BEGIN = "<!-- speed:begin"
+README_END = "<!-- speed:end -->"
+
+
+# ------------------------------------------------------------------------------------------ the case
+def case_scene(solver: str = "wcsph", n_side: int | None = None, seconds: float | None = None):
+    """The peer case for one solver; ``n_side`` particles per block edge rescales the whole tank
+    (the same proportions, the same spacing), for quick runs and the growth benchmark."""
+    from fountain_sim.sph import Scene
+
+    scene = Scene.load(CASE)
+    if n_side is not None:
+        scene = scene.with_overrides(_rescaled_geometry(scene, n_side))
+    return with_solver(scene, solver)
+
+
+def with_solver(scene, solver: str):
+    """``scene`` with the pair's solver and time-step settings (dropping the settings the other
+    solver declared, which the new scene would reject)."""
+    from fountain_sim.sph import Scene
+    from fountain_sim.sph.scene import component_settings
+    from fountain_sim.sph.solvers import SOLVERS
+
+    if solver not in SOLVERS:
+        raise KeyError(solver)
+    data = scene.to_dict()
+    data["solver"] = solver
+    keep = component_settings(solver, data["effects"], scene.has_emitter)
+    for key, val in OURS[solver].items():
+        if "." in key:
+            section, sub = key.split(".", 1)
+            data.setdefault(section, {})[sub] = val
+    for name, val in DFSPH_TOLERANCE.items() if solver == "dfsph" else ():
+        if f"dfsph.{name}" not in keep:  # renamed in the solver: the pair would not be the same case
+            raise KeyError(f"dfsph.{name} is not a setting of our DFSPH (it has: {', '.join(keep.keys())})")
+        data.setdefault("dfsph", {})[name] = val
+    for section in list(data):
+        if isinstance(data[section], dict) and section not in ("emitter",):
+            for sub in list(data[section]):
+                if f"{section}.{sub}" not in keep:
+                    del data[section][sub]
+            if not data[section]:
+                del data[section]
+    return Scene.from_dict(data, source=f"{scene.name} ({solver})")
+
+
+def _rescaled_geometry(scene, n_side: int) -> dict:
+    """Box, block, domain and pool of the case for an n_side^3 block, on the scene's lattice."""
+    s = scene.values["fluid.spacing"]
+    box = next(b for b in scene.boundaries if b["type"] == "box")
+    block = scene.fluid_blocks[0]
+    lo, hi = np.asarray(box["min"]), np.asarray(box["max"])
+    blo, bhi = np.asarray(block["min"]), np.asarray(block["max"])
+    n0 = int(round((bhi[0] - blo[0]) / s))
+    k = n_side / n0
+    snap = lambda v: np.round(np.asarray(v) / s) * s  # noqa: E731 - on the lattice
+    offset = blo - lo                                 # two spacings off the left wall and the floor
+    extent = np.maximum(snap((hi - lo) * k), n_side * s + 2 * offset)
+    new_lo = snap(lo * k)
+    new_lo[2] = lo[2]
+    new_offset = offset.copy()
+    new_offset[1] = snap((extent[1] - n_side * s) / 2)  # centred across the tank
+    new_blo = new_lo + new_offset
+    margin = np.asarray(scene.values["domain.min"]) - lo
+    return {
+        "boundaries": [{**box, "min": new_lo.tolist(), "max": (new_lo + extent).tolist()}],
+        "fluid_blocks": [{**block, "min": new_blo.tolist(), "max": (new_blo + n_side * s).tolist()}],
+        "domain.min": (new_lo + margin).tolist(),
+        "domain.max": (new_lo + extent - margin).tolist(),
+        "particles.max_count": n_side ** 3,
+    }
+
+
+def splash_scene(scene, solver: str, seconds: float) -> dict:
+    """The SPlisHSPlasH scene (JSON mapping) of our case scene: its packaged DamBreakModel.json with
+    our geometry turned y-up ((x, y, z) -> (x, z, -y)), radius half our spacing, ``stopAt`` set
+    (a stopAt in the file wins over the command line)."""
+    s = scene.values["fluid.spacing"]
+    r = 0.5 * s
+    box = next(b for b in scene.boundaries if b["type"] == "box")
+    lo, hi = np.asarray(box["min"], float), np.asarray(box["max"], float)
+    blo, bhi = np.asarray(scene.fluid_blocks[0]["min"], float), np.asarray(scene.fluid_blocks[0]["max"], float)
+    up = lambda v: [float(v[0]), float(v[2]), float(-v[1])]  # noqa: E731 - z-up -> y-up
+    centre, extent = up(0.5 * (lo + hi)), np.abs(up(hi - lo))
+    config = {
+        "particleRadius": r,
+        "numberOfStepsPerRenderUpdate": 4,
+        "simulationMethod": PEER_METHOD[solver],
+        "gravitation": up(scene.values["gravity"]),
+        "stopAt": float(seconds),
+        "particleAttributes": "density;velocity",
+        "boundaryHandlingMethod": 2,
+        "enablePartioExport": False,
+        "enableVTKExport": False,
+    }
+    if solver == "dfsph":
+        config.update({"timeStepSize": 0.005, "cflMethod": 1, "cflFactor": 1, "cflMaxTimeStepSize": 0.005,
+                       "DFSPH": {"minIterations": 2, "maxIterations": 100, "maxError": 0.05,
+                                 "maxIterationsV": 100, "maxErrorV": 0.1, "enableDivergenceSolver": True}})
+    else:
+        dt = scene.values["time.dt_max"]
+        config.update({"timeStepSize": dt, "cflMethod": 0, "cflMaxTimeStepSize": dt,
+                       "WCSPH": {"stiffness": scene.values["fluid.stiffness"], "exponent": 7}})
+    # SPlisHSPlasH samples a block [start, end] with (end - start) / (2 r) - 1 particles per edge,
+    # the first at start + 2 r: [lo - r, hi + r] puts them exactly on our lattice centres.
+    start = np.minimum(up(blo), up(bhi)) - r
+    end = np.maximum(up(blo), up(bhi)) + r
+    return {
+        "Configuration": config,
+        "Materials": [{"id": "Fluid", "density0": scene.values["fluid.rest_density"], "viscosityMethod": 1,
+                       "Standard viscosity": {"viscosity": scene.values["fluid.viscosity"]}}],
+        "RigidBodies": [{
+            "geometryFile": str(PEERS_VENV / "bin" / "data" / "models" / "UnitBox.obj"),
+            "translation": centre, "rotationAxis": [1, 0, 0], "rotationAngle": 0, "scale": extent.tolist(),
+            "isDynamic": False, "isWall": True, "mapInvert": True, "mapThickness": 0.0,
+            "mapResolution": [max(4, int(round(10 * e))) for e in extent],  # 10 cells/m, as packaged
+        }],
+        "FluidBlocks": [{"denseMode": 0, "start": start.tolist(), "end": end.tolist(),
+                         "translation": [0, 0, 0], "scale": [1, 1, 1]}],
+    }
+
+
+# ------------------------------------------------------------------------------------------ our side
+def run_ours(scene, seconds: float, threads: int) -> dict:
+    """Step our Simulation for ``seconds`` simulated; times each step alone."""
+    import numba
+
+    from fountain_sim.sph import Simulation
+
+    numba.set_num_threads(threads)
+    sim = Simulation(scene)
+    sim.step()  # compile, or load the numba cache
+    sim.reset()
+    rho0 = scene.values["fluid.rest_density"]
+    walls, dts, iters, comp = [], [], [], []
+    while sim.time < seconds - 1e-9:
+        t0 = time.perf_counter()
+        dt = sim.step()
+        walls.append(time.perf_counter() - t0)
+        dts.append(dt)
+        iters.append(_our_iterations(sim))
+        comp.append(float(np.maximum(sim.state.density / rho0 - 1.0, 0.0).mean()))
+    return _summary("ours", sim.stats()["alive"], walls, dts, iters, comp)
+
+
+def _our_iterations(sim) -> str:
+    """Pressure iterations, plus divergence iterations where the solver reports them."""
+    v = getattr(sim.solver, "divergence_iterations", None)
+    return f"{sim.solver.iterations}+{v}" if v is not None else str(sim.solver.iterations)
+
+
+def _summary(who: str, particles: int, walls, dts, iters, comp) -> dict:
+    wall = float(np.sum(walls))
+    sim_s = float(np.sum(dts))
+    steps = len(walls)
+    parts = np.array([[float(x) for x in str(i).split("+")] for i in iters])
+    iterations = "+".join(f"{m:.1f}" for m in parts.mean(axis=0))
+    return {"who": who, "particles": int(particles), "steps": steps, "sim_s": sim_s, "wall_s": wall,
+            "wall_per_sim_s": wall / sim_s, "ms_per_step": 1e3 * wall / steps, "mean_dt_ms": 1e3 * sim_s / steps,
+            "particle_steps_per_s": particles * steps / wall, "iterations": iterations,
+            "compression_mean_pct": 100 * float(np.mean(comp)), "compression_worst_pct": 100 * float(np.max(comp))}
+
+
+# ------------------------------------------------------------------------------------------ the peer
+def peer_python() -> Path:
+    return PEERS_VENV / "bin" / "python"
+
+
+def gl_preload() -> str:
+    """Path of the system libGLdispatch.so.0 (``ldconfig -p``), '' when there is none."""
+    try:
+        out = subprocess.run(["ldconfig", "-p"], capture_output=True, text=True, check=False).stdout
+    except OSError:
+        return ""
+    for line in out.splitlines():
+        if "libGLdispatch.so.0" in line and "x86-64" in line:
+            return line.rsplit("=>", 1)[-1].strip()
+    return ""
+
+
+def run_peer(scene, solver: str, seconds: float, threads: int) -> dict:
+    """Run SPlisHSPlasH on the case in a child process of .venv-peers; its log goes to build/peers/."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    tag = f"{solver}_{scene.values['particles.max_count']}"
+    scene_path = CACHE / f"dam_break_{tag}.json"
+    scene_path.write_text(json.dumps(splash_scene(scene, solver, seconds), indent=1))
+    result_path = CACHE / f"result_{tag}.json"
+    result_path.unlink(missing_ok=True)
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), LD_PRELOAD=gl_preload(), PYTHONPATH=str(ROOT))
+    log_path = CACHE / f"splash_{tag}.log"
+    with open(log_path, "w") as log:
+        rc = subprocess.run([str(peer_python()), "-m", "fountain_sim.bench.peers", "--worker", str(scene_path),
+                             str(result_path)], env=env, stdout=log, stderr=subprocess.STDOUT, cwd=str(CACHE)).returncode
+    if rc != 0 or not result_path.exists():
+        tail = log_path.read_text(errors="replace").splitlines()[-5:]
+        raise RuntimeError(f"SPlisHSPlasH exited {rc}; log {log_path}: " + " | ".join(tail))
+    result = json.loads(result_path.read_text())
+    result["log"] = str(log_path)
+    result["simstep_ms"] = _simstep_ms(log_path.read_text(errors="replace"))
+    return result
+
+
+def _simstep_ms(log: str) -> float:
+    """SPlisHSPlasH's own 'Average time: SimStep' [ms] (a cross-check of the callback timing)."""
+    m = re.search(r"Average time: SimStep: ([0-9.eE+-]+) ms", log)
+    return float(m.group(1)) if m else math.nan
+
+
+def _worker(scene_path: str, result_path: str) -> int:
+    """Inside .venv-peers: run the scene with pysplishsplash's Python API, timing each step between
+    time-step callbacks (the callback's own work excluded), and write the summary as JSON."""
+    import pysplishsplash as sph
+
+    base = sph.Exec.SimulatorBase()
+    out_dir = str(Path(scene_path).parent / "output")
+    base.init(sceneFile=str(Path(scene_path).resolve()), outputDir=out_dir, useGui=False, initialPause=False)
+    walls, dts, iters, comp = [], [], [], []
+    marks = {"end": None, "particles": 0, "init_s": None, "t0": time.perf_counter()}
+
+    def after_step():
+        start = time.perf_counter()
+        sim = sph.Simulation.getCurrent()
+        tm = sph.TimeManager.getCurrent()
+        fm = sim.getFluidModel(0)
+        ts = sim.getTimeStep()
+        n = fm.numActiveParticles()
+        if marks["end"] is None:
+            marks["init_s"] = start - marks["t0"]  # set-up (volume maps) and the first step
+        else:
+            walls.append(start - marks["end"])
+            dts.append(tm.getTimeStepSize())
+            if isinstance(ts, sph.TimeStepDFSPH):
+                iters.append(f"{ts.getValueInt(ts.SOLVER_ITERATIONS)}+{ts.getValueInt(ts.SOLVER_ITERATIONS_V)}")
+            else:
+                iters.append("1")
+            rho = np.asarray(fm.getFieldBuffer("density"))[:n]
+            comp.append(float(np.maximum(rho / fm.getDensity0() - 1.0, 0.0).mean()))
+        marks["particles"] = n
+        marks["end"] = time.perf_counter()
+
+    base.setTimeStepCB(after_step)
+    base.run()
+    result = _summary("SPlisHSPlasH", marks["particles"], walls, dts, iters, comp)
+    result["init_s"] = marks["init_s"]
+    Path(result_path).write_text(json.dumps(result))
+    return 0
+
+
+# ------------------------------------------------------------------------------------------ output
+def load_line() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cores"
+
+
+def table(rows: list[dict]) -> list[str]:
+    head = ["run", "particles", "wall s/sim s", "ms/step", "mean dt ms", "particle-steps/s", "iterations",
+            "compression mean %", "worst %"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if "error" in r:
+            lines.append(f"| {r['label']} | {r['error']} |" + " |" * (len(head) - 2))
+            continue
+        lines.append(f"| {r['label']} | {r['particles']} | {r['wall_per_sim_s']:.2f} | {r['ms_per_step']:.1f} | "
+                     f"{r['mean_dt_ms']:.3f} | {r['particle_steps_per_s']:.3g} | {r['iterations']} | "
+                     f"{r['compression_mean_pct']:.4f} | {r['compression_worst_pct']:.4f} |")
+    return lines
+
+
+def ratios(ours: dict, theirs: dict, solver: str) -> str:
+    if "error" in ours or "error" in theirs:
+        return f"{solver}: no ratio (a side did not run)"
+    return (f"{solver}: wall per simulated second ours/theirs = {ours['wall_per_sim_s'] / theirs['wall_per_sim_s']:.2f}, "
+            f"particle-steps/s ours/theirs = {ours['particle_steps_per_s'] / theirs['particle_steps_per_s']:.2f}, "
+            f"ms/step ours/theirs = {ours['ms_per_step'] / theirs['ms_per_step']:.2f}")
+
+
+def update_readme(name: str, lines: list[str], readme: Path = ROOT / "README.md") -> None:
+    """Replace this command's block inside the README's speed section (blocks of other commands stay)."""
+    text = readme.read_text()
+    b, e = text.find(README_BEGIN), text.find(README_END)
+    if b < 0 or e < b:
+        raise RuntimeError(f"{readme}: no '{README_BEGIN} ... {README_END}' section")
+    head_end = text.index("\n", b) + 1
+    body = text[head_end:e]
+    start, stop = f"<!-- {name} -->\n", f"<!-- /{name} -->\n"
+    block = start + "\n".join(lines).rstrip() + "\n" + stop
+    if start in body and stop in body:
+        body = body[:body.index(start)] + block + body[body.index(stop) + len(stop):]
+    else:
+        body = "" if body.strip().startswith("*Not yet generated") else body
+        body = (body.rstrip() + "\n\n" if body.strip() else "") + block
+    readme.write_text(text[:head_end] + body + text[e:])
+
+
+# ------------------------------------------------------------------------------------------ main
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fountain_bench peers", description=__doc__.splitlines()[0])
+    parser.add_argument("--solvers", nargs="+", default=["dfsph", "wcsph"], choices=sorted(PEER_METHOD))
+    parser.add_argument("--seconds", type=float, default=1.0, help="simulated seconds (default 1.0)")
+    parser.add_argument("--threads", type=int, default=2, help="threads of both sides (default 2)")
+    parser.add_argument("--quick", action="store_true", help="a 10^3 block for 0.02 s (smoke test)")
+    parser.add_argument("--install", action="store_true", help="install SPlisHSPlasH first (launch_scripts/install_peers)")
+    parser.add_argument("--no-peer", action="store_true", help="our side only")
+    parser.add_argument("--readme", action="store_true", help="write the table into README.md's speed section")
+    parser.add_argument("--worker", nargs=2, metavar=("SCENE", "RESULT"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker:
+        return _worker(*args.worker)
+    os.environ["OMP_NUM_THREADS"] = str(args.threads)
+    if args.install:
+        rc = subprocess.run([str(ROOT / "launch_scripts" / "install_peers")]).returncode
+        if rc != 0:
+            print("fountain_bench peers: install_peers failed", file=sys.stderr)
+            return rc
+    n_side, seconds = (10, 0.02) if args.quick else (None, args.seconds)
+    have_peer = peer_python().exists() and not args.no_peer
+    from fountain_sim.sph.solvers import SOLVERS
+
+    print(f"fountain_bench peers: {CASE}{' (quick: 10^3 block)' if args.quick else ''}, {seconds:g} s simulated, "
+          f"{args.threads} threads; {load_line()}")
+    if not have_peer and not args.no_peer:
+        print("SPlisHSPlasH: not installed (launch_scripts/install_peers, or pass --install); our side only")
+    rows, notes = [], []
+    for solver in args.solvers:
+        pair = {}
+        if solver in SOLVERS:
+            scene = case_scene(solver, n_side)
+            pair["ours"] = {"label": f"ours {solver}", **run_ours(scene, seconds, args.threads)}
+        else:
+            scene = case_scene("wcsph", n_side)
+            pair["ours"] = {"label": f"ours {solver}", "error": f"no {solver!r} solver yet (have: {', '.join(SOLVERS)})"}
+        if have_peer:
+            try:
+                pair["peer"] = {"label": f"SPlisHSPlasH {solver}", **run_peer(scene, solver, seconds, args.threads)}
+                notes.append(f"SPlisHSPlasH {solver}: set-up and first step {pair['peer']['init_s']:.1f} s (untimed), "
+                             f"its own SimStep average {pair['peer']['simstep_ms']:.1f} ms")
+            except RuntimeError as e:
+                pair["peer"] = {"label": f"SPlisHSPlasH {solver}", "error": str(e)}
+        rows += list(pair.values())
+        if have_peer:
+            notes.append(ratios(pair["ours"], pair["peer"], solver))
+    lines = table(rows)
+    print("\n".join(lines))
+    for note in notes:
+        print(note)
+    print(f"after the runs: {load_line()}")
+    if args.readme:
+        cmd = "fountain_bench peers " + " ".join(argv)
+        update_readme("peers", [f"**Against SPlisHSPlasH 2.19** (`{cmd.strip()}`; its dam break at radius 0.015 m, "
+                                f"{seconds:g} s simulated, {args.threads} threads; {load_line()} at the end):", ""]
+                      + lines + [""] + [f"- {n}" for n in notes])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
