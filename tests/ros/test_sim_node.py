@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -208,3 +209,24 @@ def test_params_file_and_clean_stop(start_sim, ros, tmp_path):
     proc = start_sim("-p", "scene:=jet")
     proc.signal(signal.SIGTERM)
     assert proc.popen.wait(timeout=30) == 0, proc.log()
+
+
+def test_calls_are_answered_while_the_simulation_steps_flat_out(start_sim, ros):
+    """real_time_factor far above what the machine can do: the node steps without pause, and parameter
+    and service calls are still answered (the latency is printed, not asserted)."""
+    proc = start_sim("-p", "real_time_factor:=1000.0")  # the fountain: thousands of particles, WCSPH
+    stats = ros.collect(SimStats, STATS_TOPIC, RELIABLE)
+    assert ros.spin_until(lambda: len(stats) >= 3, timeout=60), proc.log()
+    assert 0.0 < stats[-1].real_time_factor < 1000.0  # behind: it never waits between steps
+    latencies = []
+    for i in range(10):
+        start = time.monotonic()
+        assert ros.get_param(NODE, "emitter.rate") == (300.0 if i == 0 else 300.0 + i)  # the last set
+        assert ros.set_param(NODE, "emitter.rate", str(301 + i)).successful
+        latencies.append(time.monotonic() - start)
+    start = time.monotonic()
+    assert ros.call(SetBool, f"{NODE}/pause", SetBool.Request(data=True)).success
+    latencies.append(time.monotonic() - start)
+    print(f"get+set round trips while stepping flat out: max {max(latencies) * 1e3:.0f} ms, "
+          f"median {sorted(latencies)[len(latencies) // 2] * 1e3:.0f} ms")
+    assert proc.alive()
