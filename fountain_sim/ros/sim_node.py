@@ -61,7 +61,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..settings import Setting, SettingError, SettingGroup
+from ..settings import Setting, SettingError, SettingGroup, suggestion
 from . import (CLOCK_TOPIC, FIRST_CLOUD_LOG, GEOMETRY_TOPIC, PARTICLE_MARKER_NS, PARTICLES_TOPIC, SIM_NODE_NAME,
                STATS_TOPIC, params, pointcloud)
 
@@ -167,16 +167,17 @@ class SimNode(Node):
         self._commands: queue.Queue = queue.Queue()
         self._wake = threading.Event()
         self._stop = threading.Event()
-        self.failed = False
+        self.exit_code = 0  # set by the simulation thread when the node must stop: 1 failed, 2 bad scene
         self._sim = None
 
         given = self._given_overrides()
         self._cfg = {s.key: params.from_ros(s, given.pop(s.key)) if s.key in given else s.default
                      for s in NODE_SETTINGS}
         scene = self._scene_with_overrides(Scene.load(self._cfg["scene"]), given)
+        known = NODE_SETTINGS.keys() + scene.settings().keys()
         for name in given:
             self.get_logger().warning(f"{name}: set in the parameters, but not a parameter of this node or of "
-                                      f"scene {scene.name!r}; ignored")
+                                      f"scene {scene.name!r}{suggestion(name, known)}; ignored")
         self._scene = scene
         self._engine = SettingGroup([])
         for s in NODE_SETTINGS:
@@ -255,6 +256,8 @@ class SimNode(Node):
                 return SetParametersResult(successful=False, reason=message)
         engine = {}
         for p in parameter_list:
+            if p.name == "frame_id" and p.value != self._cfg["frame_id"]:
+                self._submit(self._publish_geometry)
             if p.name in NODE_SETTINGS:
                 self._cfg[p.name] = p.value
             elif p.name in self._engine:
@@ -374,10 +377,14 @@ class SimNode(Node):
         sim = Simulation(scene, seed=self._cfg["seed"])
         self._sim = sim
         self._restart_clock()
-        self._pub_geometry.publish(geometry_markers(sim.geometry(), self._cfg["frame_id"], sim.particle_radius))
+        self._publish_geometry()
         st = sim.stats()
         self.get_logger().info(f"scene {scene.name!r}: solver {st['solver']}, effects {st['effects']}, "
                                f"{st['alive']} particles at start, capacity {st['capacity']}")
+
+    def _publish_geometry(self) -> None:
+        sim = self._sim
+        self._pub_geometry.publish(geometry_markers(sim.geometry(), self._cfg["frame_id"], sim.particle_radius))
 
     def _reset(self, live: dict[str, Any]) -> None:
         sim = self._sim
@@ -411,7 +418,12 @@ class SimNode(Node):
             self._set_threads()
             self.get_logger().info(f"building scene {self._scene.name!r} (the first run compiles the numba "
                                    "kernels, which can take a minute)")
-            self._build(self._scene)
+            try:
+                self._build(self._scene)
+            except SettingError as e:  # validated, yet the engine refused to build it (e.g. max_count)
+                self.get_logger().error(f"cannot start scene {self._scene.name!r}: {e}")
+                self.exit_code = 2
+                return
             self._published, self._published_at = -1, 0.0
             self._next_cloud = self._next_stats = time.monotonic()
             self._first_cloud = True
@@ -426,7 +438,7 @@ class SimNode(Node):
             if self._stop.is_set() or not self.context.ok():
                 return  # shutting down: publishers may already be gone
             self.get_logger().error("simulation thread failed:\n" + traceback.format_exc())
-            self.failed = True
+            self.exit_code = 1
 
     def _advance(self) -> None:
         """Step until the simulation has caught up with wall time x real_time_factor (or a cloud is due)."""
@@ -530,7 +542,7 @@ def main(argv: list[str] | None = None) -> int:
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     try:
-        while rclpy.ok() and not node.failed:
+        while rclpy.ok() and not node.exit_code:
             executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -539,7 +551,7 @@ def main(argv: list[str] | None = None) -> int:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
-    return 1 if node.failed else 0
+    return node.exit_code
 
 
 if __name__ == "__main__":

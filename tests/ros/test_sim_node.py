@@ -90,6 +90,10 @@ def test_topics_match_reliable_and_best_effort_readers_and_geometry_is_latched(s
     assert markers[PARTICLE_MARKER_NS].scale.x == pytest.approx(0.025)  # diameter = spacing
     assert t(clock[-1].clock) > 0.0
 
+    assert ros.set_param(NODE, "frame_id", "world").successful  # clouds and geometry move with it
+    assert ros.spin_until(lambda: reliable[-1].header.frame_id == "world" and len(geometry) >= 2, timeout=30)
+    assert {m.header.frame_id for m in geometry[-1].markers} == {"world"}
+
 
 def _widths(clouds, lo, hi):
     return [(t(c.header.stamp), c.width) for c in clouds if lo <= t(c.header.stamp) <= hi]
@@ -206,7 +210,13 @@ def test_params_file_and_clean_stop(start_sim, ros, tmp_path):
     assert proc.popen.wait(timeout=120) == 2
     assert "emitter.rate: -3 is out of range (allowed: a number in [0, " in proc.log()
 
-    proc = start_sim("-p", "scene:=jet")
+    proc = start_sim("-p", "particles.max_count:=10", wait=False)  # valid alone, but the basin holds more
+    assert proc.popen.wait(timeout=120) == 2
+    assert "cannot start scene 'fountain': particles.max_count: the initial fluid has" in proc.log()
+
+    proc = start_sim("-p", "scene:=jet", "-p", "emitter.rat:=5")
+    assert "emitter.rat: set in the parameters, but not a parameter of this node or of scene 'jet'; " \
+           "did you mean 'emitter.rate'?; ignored" in proc.log()
     proc.signal(signal.SIGTERM)
     assert proc.popen.wait(timeout=30) == 0, proc.log()
 
