@@ -9,7 +9,7 @@ fluid:
   support_factor: 2.0
   stiffness: 85000.0        # Tait B [Pa]: sound speed 24 m/s = 10 x sqrt(2 g d)
   eos: tait
-artificial_viscosity: {alpha: 0.1}
+artificial_viscosity: {alpha: 0.5}      # strong damping: this case is about the state at rest
 solver: wcsph
 effects: [gravity, artificial_viscosity]
 time: {cfl: 0.4, dt_max: 0.002}

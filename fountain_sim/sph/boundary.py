@@ -1,12 +1,17 @@
-"""Solid walls: boundary particles after Akinci et al. (2012), "Versatile rigid-fluid coupling for
-incompressible SPH", and the last-resort domain clamp.
+"""Solid walls: boundary particles coupled as in Akinci et al. (2012), "Versatile rigid-fluid coupling
+for incompressible SPH", an analytic no-tunnelling guard, and the last-resort domain clamp.
 
-Wall surfaces from the scene geometry (box container, cylindrical basin with floor, nozzle column)
-are sampled with one layer of particles at the fluid spacing. Each boundary particle b carries
-psi_b = rho0 * V_b with V_b = 1 / sum_k W_bk over its boundary neighbours (Akinci eq. 4), which
-makes an irregular or dense sampling contribute the same density as a regular one. Fluid particles
-add sum_b psi_b W_ib to their density and feel the pressure force -psi_b p_i / rho_i^2 grad W_ib
-(Akinci eq. 10). Walls are static, so they are sorted into their own grid once.
+Walls and initial fluid are sampled on one cubic lattice of the particle spacing (the scene's
+lattice: cells of one spacing whose centres are the particles). A wall is the set of lattice cells in
+a shell as thick as the kernel reaches (``ceil(support_factor - 1/2)`` layers) behind its surface, so
+a fluid particle next to a wall, in an edge or in a corner sees the same full neighbourhood as one
+in the bulk. Each boundary particle b carries psi_b = rho0 V_b (Akinci's boundary "mass"), with V_b
+the volume of one lattice cell at rest (1 / sum_j W on the lattice, as for a fluid particle): Akinci's
+V_b = 1 / sum_k W_bk is made for a single layer and over-weights the inner layer of a thick shell,
+and a single layer leaves edges and corners under-dense (then pressure, clamped at 0, does not push
+and fluid leaks). Fluid particles add sum_b psi_b W_ib to their density (Akinci eq. 6) and feel
+-psi_b 2 p_i / rho_i^2 grad W_ib (Akinci eq. 10 with the pressure mirrored onto the wall).
+Walls are static, so they are sorted into their own grid once.
 """
 from __future__ import annotations
 
@@ -15,166 +20,137 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .grid import UniformGrid, row_span
-from .kernels import kernel_values, kernel_w
+from .grid import UniformGrid
 
 
-def _axis(a: float, b: float, spacing: float) -> np.ndarray:
-    """Evenly spaced samples from a to b inclusive, about ``spacing`` apart."""
-    count = max(1, int(round((b - a) / spacing))) + 1
-    return np.linspace(a, b, count)
+class Lattice:
+    """The scene's particle lattice: centres origin + spacing * (i + 1/2) for integer i (per axis)."""
+
+    def __init__(self, origin, spacing: float):
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.spacing = float(spacing)
+
+    def points(self, lo, hi) -> np.ndarray:
+        """All lattice centres inside the box [lo, hi] (a tiny tolerance keeps centres on a face)."""
+        s, o = self.spacing, self.origin
+        eps = 1e-9 * s
+        axes = []
+        for a in range(3):
+            i0 = math.ceil((lo[a] - o[a]) / s - 0.5 - 1e-9)
+            i1 = math.floor((hi[a] - o[a]) / s - 0.5 + 1e-9)
+            c = o[a] + s * (np.arange(i0, i1 + 1) + 0.5)
+            axes.append(c[(c >= lo[a] - eps) & (c <= hi[a] + eps)])
+        g = np.meshgrid(*axes, indexing="ij")
+        return np.stack([x.ravel() for x in g], 1)
+
+    def cells(self, lo, hi) -> np.ndarray:
+        """Centres of the cells lying wholly inside [lo, hi] (fills a box exactly when its faces are on
+        cell faces)."""
+        half = 0.5 * self.spacing
+        return self.points(np.asarray(lo, float) + half, np.asarray(hi, float) - half)
 
 
-def sample_box(lo, hi, spacing: float, open_top: bool = True) -> np.ndarray:
-    """Inner faces of an axis-aligned container [lo, hi] (floor, four walls, lid unless open_top)."""
+def wall_layers(support_factor: float) -> int:
+    """Layers behind a wall surface that the kernel of a fluid particle touching the wall reaches."""
+    return max(1, math.ceil(support_factor - 0.5 - 1e-9))
+
+
+def _radius_xy(points: np.ndarray, center) -> np.ndarray:
+    return np.hypot(points[:, 0] - center[0], points[:, 1] - center[1])
+
+
+def box_fluid(lattice: Lattice, lo, hi) -> np.ndarray:
+    return lattice.cells(lo, hi)
+
+
+def basin_fluid(lattice: Lattice, basin: dict, depth: float, nozzles: list[dict]) -> np.ndarray:
+    """Lattice cells inside the basin up to ``depth``, outside any nozzle column."""
+    c, r = np.asarray(basin["center"], float), basin["radius"]
+    pts = lattice.cells(c - [r, r, 0.0], c + [r, r, depth])
+    keep = _radius_xy(pts, c) <= r - 0.5 * lattice.spacing
+    for nz in nozzles:
+        keep &= ~_in_nozzle(pts, nz, lattice.spacing)
+    return pts[keep]
+
+
+def _in_nozzle(pts: np.ndarray, nz: dict, s: float) -> np.ndarray:
+    q = np.asarray(nz["position"], float)
+    return (_radius_xy(pts, q) < nz["radius"] + 0.5 * s) & (pts[:, 2] > q[2] - nz["height"] - 0.5 * s) & \
+        (pts[:, 2] < q[2] + 0.5 * s)
+
+
+def sample_box(lattice: Lattice, lo, hi, layers: int, open_top: bool = True) -> np.ndarray:
+    """Shell of cells around a container [lo, hi] (floor, four walls, lid unless open_top)."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    xs, ys, zs = (_axis(lo[k], hi[k], spacing) for k in range(3))
-    faces = []
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    faces.append(np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, lo[2])], 1))
-    if not open_top:
-        faces.append(np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, hi[2])], 1))
-    gx, gz = np.meshgrid(xs, zs, indexing="ij")
-    for y in (lo[1], hi[1]):
-        faces.append(np.stack([gx.ravel(), np.full(gx.size, y), gz.ravel()], 1))
-    gy, gz = np.meshgrid(ys, zs, indexing="ij")
-    for x in (lo[0], hi[0]):
-        faces.append(np.stack([np.full(gy.size, x), gy.ravel(), gz.ravel()], 1))
-    return _dedupe(np.concatenate(faces), spacing)
+    t = layers * lattice.spacing
+    outer_hi = hi + t
+    if open_top:
+        outer_hi[2] = hi[2]
+    pts = lattice.cells(lo - t, outer_hi)
+    half = 0.5 * lattice.spacing
+    inside = np.all((pts > lo + half - 1e-9 * t) & (pts < hi - half + 1e-9 * t), axis=1)
+    if open_top:
+        inside |= np.all((pts[:, :2] > lo[:2]) & (pts[:, :2] < hi[:2]), axis=1) & (pts[:, 2] > lo[2])
+    return pts[~inside]
 
 
-def sample_disk(center, radius: float, spacing: float) -> np.ndarray:
-    """Filled disk in the plane z = center[2]: concentric rings ``spacing`` apart."""
-    cx, cy, cz = center
-    points = [(cx, cy, cz)]
-    for r in _axis(0.0, radius, spacing)[1:]:
-        count = max(6, int(round(2 * math.pi * r / spacing)))
-        a = np.arange(count) * (2 * math.pi / count)
-        points.extend(zip(cx + r * np.cos(a), cy + r * np.sin(a), np.full(count, cz)))
-    return np.asarray(points, float)
+def sample_basin(lattice: Lattice, center, radius: float, height: float, layers: int) -> np.ndarray:
+    """Cylindrical basin: a floor slab under its centre and a wall ring up to ``height``."""
+    s = lattice.spacing
+    c = np.asarray(center, float)
+    inner = radius - 0.5 * s  # fluid cells have centres within this radius
+    outer = inner + layers * s
+    pts = lattice.points(c - [outer, outer, layers * s], c + [outer, outer, height])
+    r = _radius_xy(pts, c)
+    floor = (pts[:, 2] < c[2]) & (r <= outer)
+    ring = (r > inner) & (r <= outer)
+    return pts[floor | ring]
 
 
-def sample_cylinder_side(center, radius: float, height: float, spacing: float) -> np.ndarray:
-    """Lateral surface of a vertical cylinder from z = center[2] to center[2] + height."""
-    cx, cy, cz = center
-    count = max(6, int(round(2 * math.pi * radius / spacing)))
-    a = np.arange(count) * (2 * math.pi / count)
-    rows = []
-    for z in _axis(cz, cz + height, spacing):
-        rows.append(np.stack([cx + radius * np.cos(a), cy + radius * np.sin(a), np.full(count, z)], 1))
-    return np.concatenate(rows)
+def sample_nozzle(lattice: Lattice, nozzle: dict, layers: int) -> np.ndarray:
+    """Solid column: the cells a basin fill leaves out for it, as deep as the kernel reaches."""
+    s = lattice.spacing
+    q = np.asarray(nozzle["position"], float)
+    r_out = nozzle["radius"] + 0.5 * s
+    pts = lattice.points(q - [r_out, r_out, nozzle["height"] + s], q + [r_out, r_out, s])
+    inside = _in_nozzle(pts, nozzle, s)
+    r = _radius_xy(pts, q)
+    near_side = r >= r_out - layers * s
+    near_top = pts[:, 2] >= q[2] + 0.5 * s - layers * s
+    return pts[inside & (near_side | near_top)]
 
 
-def sample_basin(center, radius: float, height: float, spacing: float) -> np.ndarray:
-    """Cylindrical basin: floor disk at center (its floor centre) and wall up to ``height``."""
-    return _dedupe(np.concatenate([sample_disk(center, radius, spacing),
-                                   sample_cylinder_side(center, radius, height, spacing)]), spacing)
-
-
-def sample_nozzle(position, radius: float, height: float, spacing: float) -> np.ndarray:
-    """Solid nozzle column: side wall from position.z - height up to its top cap at ``position``."""
-    px, py, pz = position
-    side = sample_cylinder_side((px, py, pz - height), radius, height, spacing)
-    return _dedupe(np.concatenate([side, sample_disk((px, py, pz), radius, spacing)]), spacing)
-
-
-def _dedupe(points: np.ndarray, spacing: float) -> np.ndarray:
-    """Drop points closer than spacing/4 to an earlier one (shared edges of faces)."""
-    keys = np.round(points / (0.25 * spacing)).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
-    return points[np.sort(first)]
-
-
-def sample_geometry(items: list[dict], spacing: float) -> np.ndarray:
-    """Boundary particles for the scene's ``boundaries:`` list.
-
-    Samples sit half a spacing *behind* each wall surface (outside a container, inside a column),
-    while fluid lattices start half a spacing in front of it: fluid and wall particles are then one
-    spacing apart, where a single Akinci layer gives a resting fluid particle its rest density to
-    about 6 % (at half a spacing it would be 57 % too dense and the fluid would start with a jolt).
-    """
-    half = 0.5 * spacing
+def sample_geometry(lattice: Lattice, items: list[dict], layers: int) -> np.ndarray:
+    """Boundary particles for the scene's ``boundaries:`` list (duplicates merged)."""
     parts = [np.zeros((0, 3))]
     for item in items:
         t = item["type"]
         if t == "box":
-            lo = np.asarray(item["min"], float) - half
-            hi = np.asarray(item["max"], float) + half
-            parts.append(sample_box(lo, hi, spacing, item["open_top"]))
+            parts.append(sample_box(lattice, item["min"], item["max"], layers, item["open_top"]))
         elif t == "basin":
-            c = np.asarray(item["center"], float) - [0.0, 0.0, half]
-            parts.append(sample_basin(c, item["radius"] + half, item["height"] + half, spacing))
+            parts.append(sample_basin(lattice, item["center"], item["radius"], item["height"], layers))
         elif t == "nozzle":
-            top = np.asarray(item["position"], float) - [0.0, 0.0, half]
-            parts.append(sample_nozzle(top, max(item["radius"] - half, 0.25 * spacing), item["height"] - half,
-                                       spacing))
+            parts.append(sample_nozzle(lattice, item, layers))
         else:  # pragma: no cover - the scene schema rejects other types
             raise ValueError(t)
-    return _dedupe(np.concatenate(parts), spacing)
-
-
-@njit(cache=True, parallel=True)
-def _boundary_volumes(pos, n, cell, cell_start, dims, h, kind, out):
-    """V_b = 1 / sum_k W(x_b - x_k) over boundary particles k, self included (Akinci eq. 4)."""
-    for i in prange(n):
-        c = cell[i]
-        cx = c % dims[0]
-        cy = (c // dims[0]) % dims[1]
-        cz = c // (dims[0] * dims[1])
-        s = 0.0
-        for dz in range(-1, 2):
-            z = cz + dz
-            if z < 0 or z >= dims[2]:
-                continue
-            for dy in range(-1, 2):
-                y = cy + dy
-                if y < 0 or y >= dims[1]:
-                    continue
-                a, e = row_span(cell_start, dims, cx, y, z)
-                for j in range(a, e):
-                    d0 = pos[i, 0] - pos[j, 0]
-                    d1 = pos[i, 1] - pos[j, 1]
-                    d2 = pos[i, 2] - pos[j, 2]
-                    s += kernel_w(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
-        out[i] = 1.0 / s
-
-
-def sheet_correction(spacing: float, h: float, kind: int) -> float:
-    """Factor on Akinci's V_b so that a fluid particle resting one spacing above a flat, regularly
-    sampled wall has exactly the rest density.
-
-    One layer of boundary particles stands in for the missing half-space of fluid only roughly
-    (about 6 % too dense at one spacing with the cubic kernel); the error would start every resting
-    fluid with a pressure jolt far above rho g d. Computed from lattice sums, so it holds for any
-    kernel and support factor.
-    """
-    n = int(math.ceil(h / spacing)) + 1
-    ax = np.arange(-n, n + 1) * spacing
-    x, y, z = np.meshgrid(ax, ax, ax, indexing="ij")
-    w = kernel_values(np.sqrt(x * x + y * y + z * z).ravel(), h, kind).reshape(x.shape)
-    fluid = w[:, :, n:].sum() / w.sum()               # rho / rho0 from the fluid half-space (z >= 0)
-    sheet = w[:, :, n - 1].sum() / w[:, :, n].sum()   # rho / rho0 from a sheet one spacing below
-    return float((1.0 - fluid) / sheet)
+    pts = np.concatenate(parts)
+    keys = np.round((pts - lattice.origin) / lattice.spacing * 2.0).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return pts[np.sort(first)]
 
 
 class BoundaryParticles:
     """Static wall samples sorted on a grid identical to the fluid grid; ``psi`` [kg] per particle."""
 
-    def __init__(self, positions: np.ndarray, lo, hi, support: float, kernel: int, rest_density: float,
-                 spacing: float):
+    def __init__(self, positions: np.ndarray, lo, hi, support: float, rest_volume: float, rest_density: float):
         n = positions.shape[0]
         self.grid = UniformGrid(lo, hi, support, max(n, 1))
         pos = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
         if n:
-            order = self.grid.sort(pos, n)
-            pos = pos[order]
-        self.position = pos
+            pos = pos[self.grid.sort(pos, n)]
+        self.position = np.ascontiguousarray(pos)
         self.n = n
-        self.volume = np.zeros(n)
-        if n:
-            _boundary_volumes(pos, n, self.grid.cell, self.grid.cell_start, self.grid.dims, support, kernel,
-                              self.volume)
-            self.volume *= sheet_correction(spacing, support, kernel)
+        self.volume = np.full(n, rest_volume)
         self.psi = np.zeros(n)
         self.set_rest_density(rest_density)
 

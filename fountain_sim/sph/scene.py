@@ -87,16 +87,28 @@ def component_settings(solver: str, effects: list[str], has_emitter: bool) -> Se
 
 
 def _owner_of_unused(key: str) -> str:
-    """Which component would own ``key``, for 'belongs to X, which this scene does not use'."""
+    """Which component would own ``key`` (a setting or a section), for 'belongs to X, which this
+    scene does not use'."""
+    def owns(cls) -> bool:
+        return any(s.key == key or s.key.startswith(key + ".") for s in cls.SETTINGS)
+
     for name, cls in SOLVERS.items():
-        if any(s.key == key for s in cls.SETTINGS):
+        if owns(cls):
             return f"solver {name!r}"
     for name, cls in EFFECTS.items():
-        if any(s.key == key for s in cls.SETTINGS):
+        if owns(cls):
             return f"effect {name!r} (add it to effects:)"
-    if any(s.key == key for s in FountainEmitter.SETTINGS):
+    if owns(FountainEmitter):
         return "the emitter (add an emitter: section)"
     return ""
+
+
+def _all_top_level() -> set[str]:
+    """Every top-level key any scene may have (for suggestions)."""
+    keys = set(STRUCTURE_KEYS) | {s.key.split(".")[0] for s in CORE_SETTINGS} | {"emitter"}
+    for cls in list(SOLVERS.values()) + list(EFFECTS.values()):
+        keys |= {s.key.split(".")[0] for s in cls.SETTINGS}
+    return keys
 
 
 class Scene:
@@ -165,14 +177,12 @@ class Scene:
         sections = {s.key.split(".")[0] for s in group}
         known_top = set(STRUCTURE_KEYS) | sections | {s.key for s in group if "." not in s.key}
         for key, val in data.items():
-            if key in STRUCTURE_KEYS:
-                continue
+            if key in STRUCTURE_KEYS or val is None and key not in group:
+                continue  # an empty section (``floor:`` with nothing under it, or removed by an override)
             if key not in known_top:
-                _unknown(key, known_top)
+                _unknown(key, known_top, _all_top_level())
             if key in group:  # a top-level setting such as ``gravity``
                 values[key] = _validate(group, key, val)
-                continue
-            if val is None:
                 continue
             if not isinstance(val, dict):
                 raise SceneError(key, f"must be a mapping of settings, got {type(val).__name__}",
@@ -293,11 +303,11 @@ def _as_scene_error(e: SettingError, key: str | None = None) -> SceneError:
     return SceneError(key or e.key, message, e.allowed)
 
 
-def _unknown(key: str, candidates) -> None:
+def _unknown(key: str, candidates, suggest_from=None) -> None:
     owner = _owner_of_unused(key)
     if owner:
         raise SceneError(key, f"belongs to {owner}, which this scene does not use")
-    raise SceneError(key, f"unknown key{suggestion(key, candidates)}", ", ".join(sorted(candidates)))
+    raise SceneError(key, f"unknown key{suggestion(key, suggest_from or candidates)}", ", ".join(sorted(candidates)))
 
 
 def _items(val: Any, section: str, types: dict) -> list[dict]:

@@ -17,7 +17,8 @@ import numpy as np
 from numba import njit, prange
 
 from ..settings import SettingError, SettingGroup
-from .boundary import BoundaryParticles, clamp_to_domain, collide, sample_geometry, wall_surfaces
+from .boundary import (BoundaryParticles, Lattice, basin_fluid, box_fluid, clamp_to_domain, collide, sample_geometry,
+                       wall_layers, wall_surfaces)
 from .density import NeighbourLists
 from .effects import EFFECTS
 from .emitters import FountainEmitter
@@ -29,6 +30,7 @@ from .state import BLOCK, ParticleState
 
 #: the force criterion dt <= FORCE_FACTOR sqrt(spacing / max |a|) (Monaghan 1992, sec. 10.3)
 FORCE_FACTOR = 0.25
+WALL_VOLUME_FACTOR = 1.0
 
 
 @njit(cache=True, parallel=True)
@@ -56,16 +58,6 @@ def _zero(a, n):
     for i in prange(n):
         for k in range(a.shape[1]):
             a[i, k] = 0.0
-
-
-def _lattice(lo, hi, spacing: float) -> np.ndarray:
-    """Points spacing apart filling [lo, hi], half a spacing in from each face."""
-    axes = []
-    for a in range(3):
-        count = int(math.floor((hi[a] - lo[a]) / spacing + 1e-9))
-        axes.append(lo[a] + spacing * (0.5 + np.arange(max(count, 0))))
-    g = np.meshgrid(*axes, indexing="ij")
-    return np.stack([x.ravel() for x in g], 1)
 
 
 class StateView(dict):
@@ -129,15 +121,17 @@ class Simulation:
         self.stage_s: dict[str, float] = {}
         self._dt_limit = math.inf
 
-        initial = self._initial_fluid()
+        self.lattice = self._scene_lattice()
+        initial, depth = self._initial_fluid()
         capacity = max(v["particles.max_count"], 1)
         if initial.shape[0] > v["particles.max_count"]:
             raise SceneError("particles.max_count", f"the initial fluid has {initial.shape[0]} particles, more "
                              f"than max_count {v['particles.max_count']}", f">= {initial.shape[0]}")
         self.pool = ParticleState(capacity)
         self.particle_mass = v["fluid.rest_density"] / self._lattice_sum
-        for p in initial:
-            self.pool.append(p, (0.0, 0.0, 0.0), self.particle_mass, BLOCK)
+        masses = self.particle_mass * self._hydrostatic_ratio(depth)
+        for p, m in zip(initial, masses):
+            self.pool.append(p, (0.0, 0.0, 0.0), m, BLOCK)
         self.initial_count = initial.shape[0]
 
         self.grid = None
@@ -148,31 +142,53 @@ class Simulation:
         if self.uses_grid:
             self.grid = UniformGrid(self.lo, self.hi, self.support, capacity)
             self.neighbours = NeighbourLists(capacity, v["fluid.support_factor"])
-            samples = sample_geometry(scene.boundaries, self.spacing)
-            self.walls = BoundaryParticles(samples, self.lo, self.hi, self.support, self.kernel,
-                                           v["fluid.rest_density"], self.spacing)
+            samples = sample_geometry(self.lattice, scene.boundaries, wall_layers(v["fluid.support_factor"]))
+            self.walls = BoundaryParticles(samples, self.lo, self.hi, self.support, WALL_VOLUME_FACTOR / self._lattice_sum,
+                                           v["fluid.rest_density"])
 
-    def _initial_fluid(self) -> np.ndarray:
-        """Fluid blocks at rest on the rest lattice, half a spacing in from their faces and walls."""
+    def _hydrostatic_ratio(self, depth: np.ndarray) -> np.ndarray:
+        """rho / rho0 of water at rest at ``depth`` [m]: 1 + |g| d / c^2 (linearised equation of state).
+
+        Blocks start on the rest lattice; giving each particle the mass that makes its summation
+        density the hydrostatic one starts them in equilibrium. Starting at uniform rho0 instead, the
+        block falls by rho g d / (rho0 c^2) of its height and rings with a pressure wave as large as
+        rho g d itself, which viscosity damps only over many seconds.
+        """
+        c = self.solver.sound_speed()
+        g = abs(self.values["gravity"][2]) if "gravity" in self.values else 0.0
+        if c == 0.0 or g == 0.0:
+            return np.ones_like(depth)
+        return 1.0 + g * depth / (c * c)
+
+    def _scene_lattice(self) -> Lattice:
+        """The scene's lattice, anchored on the first fluid block (else the first wall, else the domain)."""
+        sc = self.scene
+        for block in sc.fluid_blocks:
+            if block["type"] == "box":
+                return Lattice(block["min"], self.spacing)
+        for b in sc.boundaries:
+            if b["type"] == "basin":
+                return Lattice(np.asarray(b["center"], float) - [b["radius"], b["radius"], 0.0], self.spacing)
+            if b["type"] == "box":
+                return Lattice(b["min"], self.spacing)
+        return Lattice(self.lo, self.spacing)
+
+    def _initial_fluid(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fluid blocks at rest on the scene lattice; also each particle's depth below its block's
+        surface [m]."""
         s = self.spacing
         parts = [np.zeros((0, 3))]
+        depths = [np.zeros(0)]
         basins = [b for b in self.scene.boundaries if b["type"] == "basin"]
         nozzles = [b for b in self.scene.boundaries if b["type"] == "nozzle"]
         for block in self.scene.fluid_blocks:
             if block["type"] == "box":
-                parts.append(_lattice(block["min"], block["max"], s))
-                continue
-            basin = basins[0]
-            c, r = np.asarray(basin["center"], float), basin["radius"]
-            pts = _lattice(c - [r, r, 0.0], c + [r, r, block["depth"]], s)
-            keep = np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]) <= r - 0.5 * s
-            for nz in nozzles:
-                q = np.asarray(nz["position"], float)
-                inside = (np.hypot(pts[:, 0] - q[0], pts[:, 1] - q[1]) < nz["radius"] + 0.5 * s) & \
-                         (pts[:, 2] > q[2] - nz["height"] - 0.5 * s) & (pts[:, 2] < q[2] + 0.5 * s)
-                keep &= ~inside
-            parts.append(pts[keep])
-        return np.concatenate(parts)
+                pts = box_fluid(self.lattice, block["min"], block["max"])
+            else:
+                pts = basin_fluid(self.lattice, basins[0], block["depth"], nozzles)
+            parts.append(pts)
+            depths.append(pts[:, 2].max() + 0.5 * s - pts[:, 2] if len(pts) else np.zeros(0))
+        return np.concatenate(parts), np.concatenate(depths)
 
     # ------------------------------------------------------------------ stages (used by solvers)
     @contextmanager
@@ -315,8 +331,9 @@ class Simulation:
                                f"build a new Simulation from scene.with_overrides({{{key!r}: ...}})")
         self.values[key] = new
         if key == "fluid.rest_density":
+            ratio = new / (self.particle_mass * self._lattice_sum)
             self.particle_mass = new / self._lattice_sum
-            self.pool.arrays["mass"][: self.pool.n] = self.particle_mass
+            self.pool.arrays["mass"][: self.pool.n] *= ratio
             if self.walls is not None:
                 self.walls.set_rest_density(new)
         elif key == "particles.max_count":

@@ -36,12 +36,19 @@ def equation_of_state(density, n, rest_density, stiffness, tait, clamp_negative,
 
 @njit(cache=True, parallel=True)
 def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, kind,
-                          bpos, bpsi, wnbr, wnbr_count, acc):
+                          bpos, bpsi, wnbr, wnbr_count, gx, gy, gz, acc):
     """a_i -= sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij   (Monaghan 1992 eq. 3.3)
-             + sum_b psi_b p_i/rho_i^2 grad W_ib                (Akinci et al. 2012 eq. 10)."""
+             + sum_b psi_b (p_i + p_b)/rho_i^2 grad W_ib        (Akinci et al. 2012 eq. 10, mirrored)
+
+    with the wall pressure extrapolated hydrostatically from the fluid particle,
+    p_b = max(p_i + rho_i g.(x_b - x_i), 0) (the pairwise form of Adami et al. 2012 eq. 27). With the
+    plain mirror p_b = p_i the bottom layer of resting water gets half the support it needs (the
+    pressure it sees below is not higher than its own) and a column at rest sags and rings.
+    """
     for i in prange(n):
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        pi_term = pressure[i] / (density[i] * density[i])
+        inv_rho2 = 1.0 / (density[i] * density[i])
+        pi_term = pressure[i] * inv_rho2
         ax = 0.0
         ay = 0.0
         az = 0.0
@@ -55,14 +62,15 @@ def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, ki
             ax -= f * d0
             ay -= f * d1
             az -= f * d2
-        if pi_term != 0.0:
+        if pressure[i] > 0.0:
             for k in range(wnbr_count[i]):
                 j = wnbr[i, k]
                 d0 = xi - bpos[j, 0]
                 d1 = yi - bpos[j, 1]
                 d2 = zi - bpos[j, 2]
                 r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-                f = bpsi[j] * pi_term * kernel_grad_factor(r, h, kind)
+                pb = max(pressure[i] - density[i] * (gx * d0 + gy * d1 + gz * d2), 0.0)
+                f = bpsi[j] * (pressure[i] + pb) * inv_rho2 * kernel_grad_factor(r, h, kind)
                 ax -= f * d0
                 ay -= f * d1
                 az -= f * d2
@@ -99,8 +107,9 @@ class WCSPH(PressureSolver):
         equation_of_state(a["density"], n, v["fluid.rest_density"], v["fluid.stiffness"],
                           v["fluid.eos"] == "tait", v["fluid.clamp_negative_pressure"], a["pressure"])
         nl, b = sim.neighbours, sim.walls
+        g = v.get("gravity", (0.0, 0.0, 0.0))
         pressure_acceleration(a["position"], a["mass"], a["density"], a["pressure"], n, nl.nbr, nl.count,
                               sim.support, sim.kernel, b.position, b.psi, nl.wall_nbr, nl.wall_count,
-                              a["acceleration"])
+                              g[0], g[1], g[2], a["acceleration"])
         sim.count("pressure")
         self.iterations = 1

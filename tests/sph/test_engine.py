@@ -1,0 +1,150 @@
+"""Step assembly, API contract, determinism and conservation."""
+import math
+
+import numpy as np
+import pytest
+
+from fountain_sim.settings import SettingError
+from fountain_sim.sph import Scene, Simulation
+
+TINY_TANK = {"fluid.spacing": 0.05}
+
+
+def tank(**overrides):
+    return Simulation(Scene.load("hydrostatic_tank").with_overrides({**TINY_TANK, **overrides}))
+
+
+def test_jet_never_builds_a_neighbour_grid():
+    sim = Simulation(Scene.load("jet"))
+    sim.advance(0.2)
+    s = sim.stats()
+    assert sim.grid is None and sim.neighbours is None and sim.walls is None
+    assert s["calls"]["grid"] == 0 and s["calls"]["density"] == 0 and s["calls"]["pressure"] == 0
+    assert s["calls"]["gravity"] == s["step"] and s["alive"] > 0
+    assert "grid" not in s["stage_s"] and "density" not in s["stage_s"]
+
+
+def test_unlisted_effects_do_no_work():
+    """No viscosity in the scene: the viscosity kernel is never launched; listed, it runs every step."""
+    plain = tank()
+    plain.advance(0.01)
+    assert "viscosity" not in plain.stats()["calls"]
+    assert plain.stats()["effects"] == ["gravity", "artificial_viscosity"]
+    viscous = Simulation(Scene.load("hydrostatic_tank").with_overrides(
+        {**TINY_TANK, "effects": ["gravity", "viscosity"], "artificial_viscosity": None}))
+    steps = viscous.advance(0.01)
+    assert viscous.stats()["calls"]["viscosity"] == steps
+    assert "artificial_viscosity" not in viscous.stats()["calls"]
+
+
+def test_state_views_and_stats_contract():
+    sim = Simulation(Scene.load("fountain"))
+    sim.advance(0.02)
+    st = sim.state
+    n = sim.stats()["alive"]
+    assert st.positions.shape == (n, 3) and st.velocities.shape == (n, 3)
+    for name in ("density", "pressure", "age", "id"):
+        assert st[name].shape == (n,)
+    assert np.unique(st.id).size == n
+    keys = {"time", "step", "dt", "step_wall_s", "alive", "emitted", "recycled", "capacity", "density_error_mean",
+            "density_error_max", "kinetic_energy", "max_speed", "solver", "solver_iterations", "effects", "stage_s",
+            "clamp_count", "rollbacks"}
+    assert keys <= set(sim.stats())
+    assert set(sim.stats()["stage_s"]) >= {"grid", "density", "forces", "pressure", "integration", "boundary",
+                                          "emission"}
+    assert sim.particle_radius == pytest.approx(0.5 * sim.spacing)
+    kinds = [g["type"] for g in sim.geometry()]
+    assert kinds[:3] == ["domain", "basin", "nozzle"]
+
+
+def test_advance_lands_on_the_requested_time():
+    sim = tank()
+    steps = sim.advance(0.0123)
+    assert steps > 1 and sim.time == pytest.approx(0.0123, abs=1e-12)
+    assert sim.advance(0.0) == 0
+
+
+def test_same_seed_same_trajectory_other_seed_differs():
+    def run(seed):
+        sim = Simulation(Scene.load("fountain").with_overrides({"emitter.jitter": 0.05}), seed=seed)
+        sim.advance(0.05)
+        order = np.argsort(sim.state.id)
+        return sim.state.positions[order].copy()
+
+    a, b, c = run(0), run(0), run(1)
+    assert np.array_equal(a, b)
+    assert a.shape != c.shape or not np.array_equal(a, c)
+
+
+def test_pressure_force_conserves_momentum():
+    """Symmetric pressure force: with no walls and no gravity, total momentum stays put (to round-off)."""
+    scene = Scene.from_yaml("""
+domain: {min: [-1, -1, -1], max: [1, 1, 1]}
+fluid: {spacing: 0.05, stiffness: 50000}
+solver: wcsph
+effects: []
+fluid_blocks: [{type: box, min: [-0.2, -0.2, -0.2], max: [0.2, 0.2, 0.2]}]
+""")
+    sim = Simulation(scene)
+    rng = np.random.default_rng(0)
+    sim.pool.arrays["position"][: sim.pool.n] += rng.uniform(-0.01, 0.01, (sim.pool.n, 3))
+    sim.pool.arrays["velocity"][: sim.pool.n] = rng.normal(0, 0.5, (sim.pool.n, 3))
+    m = sim.pool.arrays["mass"][: sim.pool.n]
+
+    def momentum():
+        return (sim.pool.arrays["mass"][: sim.pool.n, None] * sim.state.velocities).sum(0)
+
+    p0 = momentum()
+    sim.advance(0.02)
+    scale = (m.sum() * 0.5)
+    assert np.abs(momentum() - p0).max() < 1e-9 * scale
+    assert sim.stats()["calls"]["pressure"] > 0 and sim.stats()["density_error_max"] > 0
+
+
+def test_settings_gathered_from_components():
+    sim = Simulation(Scene.load("fountain"))
+    keys = set(sim.settings().keys())
+    assert {"emitter.rate", "emitter.speeds", "particles.max_count", "fluid.stiffness", "fluid.viscosity",
+            "gravity"} <= keys
+    assert "floor.height" not in keys
+    jet = Simulation(Scene.load("jet"))
+    assert "fluid.stiffness" not in jet.settings() and "floor.height" in jet.settings()
+
+
+def test_set_validates_and_rejects_without_change():
+    sim = Simulation(Scene.load("fountain"))
+    sim.set("emitter.rate", 120)
+    assert sim.get("emitter.rate") == 120.0
+    before = dict(sim.values)
+    for key, value in [("emitter.rate", -1), ("emitter.speeds", []), ("gravity", [0, 0]), ("fluid.stiffness", "hard"),
+                       ("emitter.rate", math.nan), ("emiter.rate", 3), ("fluid.spacing", 0.01)]:
+        with pytest.raises(SettingError) as info:
+            sim.set(key, value)
+        assert info.value.key.startswith(key.split(".")[0][:4])
+    assert sim.values == before
+    with pytest.raises(SettingError) as info:
+        sim.set("emiter.rate", 3)
+    assert "emitter.rate" in str(info.value)
+
+
+def test_live_changes_take_effect():
+    sim = tank()
+    sim.set("gravity", [0.0, 0.0, 0.0])
+    sim.set("fluid.rest_density", 500.0)
+    sim.step()
+    assert sim.stats()["density_error_max"] < 0.5
+    assert np.allclose(sim.pool.arrays["mass"][: sim.pool.n] * sim._lattice_sum, 500.0, rtol=0.01)
+    sim.set("particles.max_count", sim.stats()["alive"] // 10)
+    sim.step()
+    assert sim.stats()["alive"] <= sim.get("particles.max_count")
+    assert sim.stats()["alive"] == sim.stats()["initial"] + sim.stats()["emitted"] - sim.stats()["recycled"]
+
+
+def test_reset_restores_scene_values_and_state():
+    sim = tank()
+    first = sim.state.positions.copy()
+    sim.set("gravity", [0.0, 0.0, -20.0])
+    sim.advance(0.01)
+    sim.reset()
+    assert sim.time == 0.0 and sim.get("gravity") == [0.0, 0.0, -9.81]
+    assert np.array_equal(sim.state.positions, first)

@@ -1,0 +1,57 @@
+"""Uniform-grid neighbour search against brute force, on the awkward cases too."""
+import numpy as np
+import pytest
+
+from fountain_sim.sph.grid import UniformGrid, neighbour_lists
+
+
+def brute_force(points, radius):
+    d = points[:, None, :] - points[None, :, :]
+    close = (d ** 2).sum(-1) < radius * radius
+    np.fill_diagonal(close, False)
+    return [set(np.nonzero(row)[0]) for row in close]
+
+
+def grid_neighbours(points, lo, hi, radius):
+    grid = UniformGrid(lo, hi, radius, len(points))
+    order = grid.sort(points, len(points)).copy()
+    sorted_pts = np.ascontiguousarray(points[order])
+    offsets, idx = neighbour_lists(grid, sorted_pts, len(points), radius)
+    result = [set() for _ in points]
+    for k in range(len(points)):
+        result[order[k]] = set(order[idx[offsets[k]:offsets[k + 1]]])
+    return result, grid, order
+
+
+def test_random_points_match_brute_force():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0.0, 1.0, (1500, 3))
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.07)[0] == brute_force(pts, 0.07)
+
+
+def test_points_on_cell_faces_domain_edges_and_outside():
+    """Exact cell-face coordinates, the domain faces, and points far outside the grid are all found."""
+    rng = np.random.default_rng(1)
+    r = 0.1
+    faces = rng.integers(0, 11, (400, 3)) * r                    # on cell faces and domain faces
+    jittered = faces + rng.choice([-1e-12, 0.0, 1e-12], faces.shape)
+    outside = rng.uniform(-0.5, 1.5, (400, 3))                   # many outside [0, 1]^3
+    pts = np.concatenate([faces, jittered, outside, rng.uniform(0, 1, (300, 3))])
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r)[0] == brute_force(pts, r)
+
+
+def test_counting_sort_is_stable_and_cells_are_contiguous():
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(0.0, 1.0, (2000, 3))
+    _, grid, order = grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.1)
+    cells = grid.cell[: len(pts)]
+    assert np.all(np.diff(cells) >= 0)
+    for c in np.unique(cells)[:50]:
+        members = order[cells == c]
+        assert np.all(np.diff(members) > 0), "particles of one cell keep their input order"
+        assert grid.cell_start[c + 1] - grid.cell_start[c] == members.size
+
+
+def test_degenerate_grid_one_cell():
+    pts = np.random.default_rng(3).uniform(0, 0.05, (50, 3))
+    assert grid_neighbours(pts, [0, 0, 0], [0.05, 0.05, 0.05], 0.5)[0] == brute_force(pts, 0.5)
