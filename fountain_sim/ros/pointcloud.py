@@ -1,7 +1,8 @@
 """sensor_msgs/PointCloud2 <-> numpy, with no per-point Python work (no sensor_msgs_py here).
 
-Encoding writes the particle arrays column by column into a numpy structured view of the
-message's own ``array('B')`` buffer, so the bytes are produced once and never copied again.
+Encoding writes the particle arrays into the message's own ``array('B')`` buffer, viewed as an
+(N, 11) float32 array whose rows are ``POINT_DTYPE`` records, so the bytes are produced once (one
+numpy concatenate) and never copied again.
 Decoding builds a structured dtype from the message's ``PointField`` list (names, offsets,
 datatypes, counts, endianness) and views the data through it: any PointCloud2 decodes.
 
@@ -42,19 +43,15 @@ def encode(header, positions, velocities, density, pressure, age) -> PointCloud2
     ``header`` (std_msgs/Header) is used as given: stamp = simulation time, frame_id = fixed frame.
     """
     n = len(positions)
-    # The message keeps this buffer as its data; numpy writes into it in place (one float32 row a point).
+    # The message keeps this buffer as its data; numpy writes into it in place (one float32 row a point,
+    # columns in FIELDS order), in a single concatenate: the fastest of the numpy ways measured.
     buffer = array.array("B", [0]) * (n * POINT_DTYPE.itemsize)
     if n:
         rows = np.frombuffer(buffer, dtype=np.float32).reshape(n, len(FIELDS))
-        rows[:, 0:3] = positions
-        rows[:, 3:6] = velocities
-        v = rows[:, 3:6]
-        speed = np.sqrt(np.einsum("ij,ij->i", v, v))
-        rows[:, 6] = speed
-        rows[:, 7] = density
-        rows[:, 8] = pressure
-        rows[:, 9] = age
-        rows[:, 10] = speed
+        velocities = np.asarray(velocities)
+        speed = np.sqrt(np.einsum("ij,ij->i", velocities, velocities)).reshape(n, 1)
+        columns = [np.asarray(c).reshape(n, 1) for c in (density, pressure, age)]
+        np.concatenate([positions, velocities, speed, *columns, speed], axis=1, out=rows, casting="same_kind")
     # check_fields=True makes the data setter take the array('B') as is instead of copying it.
     return PointCloud2(header=header, height=1, width=n, fields=point_fields(), is_bigendian=False,
                        point_step=POINT_DTYPE.itemsize, row_step=n * POINT_DTYPE.itemsize, data=buffer,
