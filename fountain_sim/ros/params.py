@@ -12,7 +12,7 @@ import math
 from typing import Any
 
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.parameter import Parameter, get_parameter_value, parameter_value_to_python
 
 from ..settings import Setting, SettingError
@@ -92,3 +92,52 @@ def parse_yaml_value(text: str) -> Any:
         return parameter_value_to_python(get_parameter_value(text))
     except yaml.YAMLError:
         return text
+
+
+def given_overrides(node) -> dict[str, Any]:
+    """Values given with --params-file / -p for ``node``, to validate before declaring (so ``300`` for a
+    double works and a bad value is refused naming its range). rclpy keeps them in the node and has no
+    public accessor: this is the one place that reads them."""
+    return {name: p.value for name, p in getattr(node, "_parameter_overrides", {}).items()}
+
+
+class SettingParameters:
+    """Mixin for an rclpy ``Node`` whose parameters are ``Setting`` objects (``parameter_setting``).
+
+    Every set, from the parameter services or the node itself, is coerced to the declared type and
+    validated first, so the reason of a rejection is the ``SettingError`` text, and ``300`` is fine for a
+    double. A read-only parameter may be "set" to the value it has (a dump loads back); any other
+    value is refused with ``READ_ONLY_HINT``.
+    """
+
+    READ_ONLY_HINT = "set it with -p or a --params-file at start"
+
+    def parameter_setting(self, name: str) -> Setting | None:
+        """The declaration behind parameter ``name``, or None for parameters rclpy owns (use_sim_time)."""
+        return None
+
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
+        return [self.set_parameters_atomically([p]) for p in parameter_list]
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
+        checked = []
+        for p in parameter_list:
+            setting = self.parameter_setting(p.name)
+            current = self.get_parameter(p.name) if self.has_parameter(p.name) else None
+            read_only = current is not None and self.describe_parameter(p.name).read_only
+            if setting is None:  # rclpy's own rules, but a no-op set of a read-only one succeeds
+                if not (read_only and current.value == p.value):
+                    checked.append(p)
+                continue
+            try:
+                value = coerce(setting, p)
+                if read_only:
+                    if value.value == current.value:
+                        continue
+                    raise SettingError(p.name, "is read-only", self.READ_ONLY_HINT)
+            except SettingError as e:
+                return SetParametersResult(successful=False, reason=str(e))
+            checked.append(value)
+        if not checked:
+            return SetParametersResult(successful=True)
+        return super().set_parameters_atomically(checked)

@@ -154,8 +154,10 @@ def _box_edges(lo, hi) -> list[tuple]:
     return points
 
 
-class SimNode(Node):
+class SimNode(params.SettingParameters, Node):
     """See the module docstring. Raises ``SettingError`` at construction for a bad scene or parameter."""
+
+    READ_ONLY_HINT = "its value now; a scene file or --params-file sets it when the scene loads"
 
     def __init__(self, **kwargs):
         super().__init__(SIM_NODE_NAME, **kwargs)
@@ -170,7 +172,8 @@ class SimNode(Node):
         self.exit_code = 0  # set by the simulation thread when the node must stop: 1 failed, 2 bad scene
         self._sim = None
 
-        given = self._given_overrides()
+        given = params.given_overrides(self)
+        given.pop("use_sim_time", None)
         self._cfg = {s.key: params.from_ros(s, given.pop(s.key)) if s.key in given else s.default
                      for s in NODE_SETTINGS}
         scene = self._scene_with_overrides(Scene.load(self._cfg["scene"]), given)
@@ -198,52 +201,22 @@ class SimNode(Node):
         self._thread.start()
 
     # ------------------------------------------------------------------ parameters
-    def _given_overrides(self) -> dict[str, Any]:
-        """Values given with --params-file / -p for this node (rclpy keeps them in the node; there is
-        no public accessor). They are validated here, before declaring, so ``300`` for a double works."""
-        return {name: p.value for name, p in getattr(self, "_parameter_overrides", {}).items()
-                if name != "use_sim_time"}
-
     def _scene_with_overrides(self, scene, given: dict[str, Any]):
         """``scene`` with the given engine values (consumed from ``given``), validated as the scene is."""
         group = scene.settings()
         values = {k: params.from_ros(group.get(k), given.pop(k)) for k in list(given) if k in group}
         return scene.with_overrides(values) if values else scene
 
-    def _setting(self, name: str) -> Setting | None:
+    def parameter_setting(self, name: str) -> Setting | None:
         if name in NODE_SETTINGS:
             return NODE_SETTINGS.get(name)
         if name in self._engine:
             return self._engine.get(name)
         return None
 
-    def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
-        return [self.set_parameters_atomically([p]) for p in parameter_list]
-
     def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
-        """Coerce and validate against the declared Settings first, so a rejection says what is allowed."""
-        with self._param_lock:
-            checked = []
-            for p in parameter_list:
-                setting = self._setting(p.name)
-                if setting is None:  # not ours (use_sim_time, ...) or undeclared: rclpy's own rules,
-                    if not (self.has_parameter(p.name) and self.describe_parameter(p.name).read_only
-                            and self.get_parameter(p.name).value == p.value):  # but no-op sets succeed
-                        checked.append(p)
-                    continue
-                try:
-                    value = params.coerce(setting, p)
-                    if not setting.live:
-                        if value.value == self.get_parameter(p.name).value:
-                            continue  # setting it to what it is changes nothing (a dump loads back)
-                        raise SettingError(p.name, "is read-only: fixed when the scene loads",
-                                           "set it in the scene or a --params-file, then load the scene")
-                    checked.append(value)
-                except SettingError as e:
-                    return SetParametersResult(successful=False, reason=str(e))
-            if not checked:
-                return SetParametersResult(successful=True)
-            return super().set_parameters_atomically(checked)
+        with self._param_lock:  # one at a time, also against a scene load re-declaring the engine's
+            return super().set_parameters_atomically(parameter_list)
 
     def _on_set(self, parameter_list: list[Parameter]) -> SetParametersResult:
         """Apply validated values: node settings now, a scene load waits for the build, engine settings queued."""

@@ -135,3 +135,33 @@ def test_rclpy_takes_the_descriptors_and_enforces_the_same_ranges(node):
     read_only = next(s for s in SETTINGS if not s.live)
     result = node.set_parameters([params.to_parameter(read_only, read_only.default)])[0]
     assert not result.successful and "read-only" in result.reason
+
+
+class _Node(params.SettingParameters, Node):
+    SETTINGS = {s.key: s for s in SETTINGS if s.key in ("emitter.rate", "fluid.spacing")}
+
+    def parameter_setting(self, name):
+        return self.SETTINGS.get(name)
+
+
+def test_the_mixin_coerces_validates_and_guards_read_only_values():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = _Node("mixin_test", context=context)
+    try:
+        for s in node.SETTINGS.values():
+            node.declare_parameter(s.key, params.to_parameter(s, s.default).value, params.descriptor(s))
+        ok = node.set_parameters([Parameter("emitter.rate", value=params.parse_yaml_value("300"))])[0]
+        assert ok.successful and node.get_parameter("emitter.rate").value == 300.0
+        bad = node.set_parameters_atomically([Parameter("emitter.rate", value=-1.0)])
+        assert not bad.successful and bad.reason.startswith("emitter.rate: -1 is out of range (allowed:")
+        assert node.get_parameter("emitter.rate").value == 300.0
+        spacing = node.SETTINGS["fluid.spacing"]
+        same = node.set_parameters([Parameter("fluid.spacing", value=spacing.default)])[0]
+        assert same.successful  # a no-op set of a read-only parameter
+        other = node.set_parameters([Parameter("fluid.spacing", value=0.5)])[0]
+        assert other.reason == "fluid.spacing: is read-only (allowed: set it with -p or a --params-file at start)"
+        assert node.set_parameters([Parameter("use_sim_time", value=True)])[0].successful  # rclpy's own
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
