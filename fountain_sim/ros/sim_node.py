@@ -86,6 +86,8 @@ NODE_SETTINGS = SettingGroup([
 
 #: The simulation never owes more than this much wall time of stepping: beyond it, it falls behind.
 MAX_LAG_S = 0.1
+#: Shortest sleep between batches of steps [s]: fewer wake-ups when a step is much shorter than this.
+MIN_WAIT_S = 0.005
 #: An unchanged state (paused) is published again this often, for subscribers that joined since [s].
 REPUBLISH_S = 1.0
 #: Longest a scene build may take before ~/load_scene gives up waiting (the first build compiles).
@@ -492,8 +494,9 @@ class SimNode(params.SettingParameters, Node):
         if not self._commands.empty():
             return
         due = min(self._next_cloud, self._next_stats)
-        if not self._cfg["paused"]:
-            due = min(due, time.monotonic() + max(-self._owed, 0.0) / self._cfg["real_time_factor"])
+        if not self._cfg["paused"]:  # steps come in batches of at least MIN_WAIT_S (not one wake per dt)
+            owed_wall = max(-self._owed / self._cfg["real_time_factor"], MIN_WAIT_S)
+            due = min(due, time.monotonic() + owed_wall)
         self._wake.wait(max(due - time.monotonic(), 0.0))
 
     def stop(self) -> None:
