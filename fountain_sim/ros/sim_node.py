@@ -14,8 +14,8 @@ of its own, so parameter calls are still answered meanwhile.
 Topics (names in ``fountain_sim.ros``) and QoS. Every publisher is RELIABLE: a reliable writer
 matches both reliable readers (RViz2's default) and best-effort ones (sensor-data QoS).
 - ``/fountain/particles`` sensor_msgs/PointCloud2 at ``publish_rate`` when the state changed (once a
-  second when it did not, e.g. paused, for late joiners), VOLATILE, KEEP_LAST 1 (only the newest cloud matters). Layout: ``pointcloud.FIELDS``,
-  stamp = simulation time, frame ``frame_id``.
+  second when it did not, e.g. paused, for late joiners), VOLATILE, KEEP_LAST 1 (only the newest
+  cloud matters). Layout: ``pointcloud.FIELDS``, stamp = simulation time, frame ``frame_id``.
 - ``/fountain/stats`` fountain_msgs/SimStats at ``stats_rate``, VOLATILE, KEEP_LAST 10.
 - ``/clock`` rosgraph_msgs/Clock with each cloud period, when ``publish_clock``; VOLATILE, KEEP_LAST 1.
 - ``/fountain/geometry`` visualization_msgs/MarkerArray, TRANSIENT_LOCAL, KEEP_LAST 1: published once
