@@ -120,8 +120,8 @@ def geometry_markers(items: list[dict], frame_id: str, particle_radius: float) -
         if kind in ("domain", "box"):
             m.type = Marker.LINE_LIST
             m.scale.x = 0.005
-            m.points = [Point(x=float(a[0]), y=float(a[1]), z=float(a[2])) for a in _box_edges(item["min"], item["max"])]
-            m.color.r, m.color.g, m.color.b, m.color.a = (0.6, 0.6, 0.6, 0.8) if kind == "domain" else (0.8, 0.8, 0.7, 1.0)
+            m.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in _box_edges(item["min"], item["max"])]
+            rgba = (0.6, 0.6, 0.6, 0.8) if kind == "domain" else (0.8, 0.8, 0.7, 1.0)
         elif kind in ("basin", "nozzle"):
             m.type = Marker.CYLINDER
             r, h = float(item["radius"]), float(item["height"])
@@ -134,9 +134,10 @@ def geometry_markers(items: list[dict], frame_id: str, particle_radius: float) -
             m.pose.position.x, m.pose.position.y = float(x), float(y)
             m.scale.x = m.scale.y = 2.0 * r
             m.scale.z = h
-            m.color.r, m.color.g, m.color.b, m.color.a = (0.7, 0.7, 0.75, 0.35) if kind == "basin" else (0.5, 0.5, 0.55, 1.0)
+            rgba = (0.7, 0.7, 0.75, 0.35) if kind == "basin" else (0.5, 0.5, 0.55, 1.0)
         else:
             continue  # e.g. boundary_particles: a count, nothing to draw
+        m.color.r, m.color.g, m.color.b, m.color.a = rgba
         markers.append(m)
     size = Marker(header=header, ns=PARTICLE_MARKER_NS, id=0, action=Marker.ADD, type=Marker.SPHERE)
     size.pose.orientation.w = 1.0
@@ -299,8 +300,10 @@ class SimNode(params.SettingParameters, Node):
             return response
         field, text = given[0]
         Scene = self._Scene
-        make = (lambda: Scene.from_yaml(text, source="load_scene yaml")) if field == "yaml" else (lambda: Scene.load(text))
-        ok, message = self._load(make)
+        if field == "yaml":
+            ok, message = self._load(lambda: Scene.from_yaml(text, source="load_scene yaml"))
+        else:
+            ok, message = self._load(lambda: Scene.load(text))
         if ok:
             with self._param_lock:
                 self._syncing = True
