@@ -1,8 +1,9 @@
 """Pressure solvers: one ``PressureSolver`` subclass per scheme, selected by the scene's ``solver:``."""
 from .base import NoPressure, PressureSolver
+from .dfsph import DFSPH
 from .wcsph import WCSPH
 
-#: scene value of ``solver`` -> class; DFSPH registers here when it exists
-SOLVERS: dict[str, type[PressureSolver]] = {"wcsph": WCSPH, "none": NoPressure}
+#: scene value of ``solver`` -> class
+SOLVERS: dict[str, type[PressureSolver]] = {"wcsph": WCSPH, "dfsph": DFSPH, "none": NoPressure}
 
-__all__ = ["PressureSolver", "NoPressure", "WCSPH", "SOLVERS"]
+__all__ = ["PressureSolver", "NoPressure", "WCSPH", "DFSPH", "SOLVERS"]

@@ -1,0 +1,349 @@
+"""Divergence-free SPH (Bender & Koschier 2015, "Divergence-free smoothed particle hydrodynamics";
+2017, "Divergence-free SPH for incompressible and viscous fluids", IEEE TVCG 23(3), Alg. 1 and 2).
+
+One step, in SPlisHSPlasH's ``TimeStepDFSPH`` order: neighbours and density; the factors D_i; the
+divergence-free solve on the current velocities; the non-pressure effects; the time step; the
+constant-density solve on the predicted velocities; then the engine's integration, walls and emission.
+Both solves are Jacobi iterations that correct velocities directly and stop on a mean-error tolerance
+(at least two iterations, as in SPlisHSPlasH).
+
+Notation (normalised like SPlisHSPlasH): V_j = m_j / rho0 (fluid), V_b = psi_b / rho0 (Akinci wall
+particles, static), grad W_ij = grad_i W(x_i - x_j). With a velocity potential k the correction is
+
+    v_i -= s [ sum_j V_j (k_i + k_j) grad W_ij + sum_b V_b (k_i + k_b) grad W_ib ]     (2017 eq. 9, 12)
+
+with the wall value mirrored and extrapolated hydrostatically, k_b = k_i + dt^2 g.(x_b - x_i) (as the
+engine's WCSPH does; with Akinci's plain k_i a thick wall shell holds the fluid with half the force it
+needs and a tank at rest churns). The Jacobi value that cancels particle i's own error e_i is
+k_i = e_i / D_i with
+
+    D_i = (G_i + W_i).(G_i + 2 W_i) + sum_j |V_j grad W_ij|^2,   G_i = sum_j V_j grad W_ij,
+    W_i = sum_b V_b grad W_ib                                    (2017 eq. 11: alpha_i = rho_i / D_i).
+
+Constant density: e_i = rho_i/rho0 + dt sum_j V_j (v_i - v_j).grad W_ij + dt sum_b V_b v_i.grad W_ib - 1,
+s = 1/dt, k in m^2; kappa_i = k_i / dt^2 [m^2/s^2] and the pressure p_i = kappa_i rho_i^2 / rho0 [Pa].
+Divergence: e_i = D rho_i/Dt / rho0 [1/s], s = 1, k in m^2/s; particles with fewer than 20 neighbours
+are left out (SPlisHSPlasH: their density is deficient, a divergence solve would glue them).
+
+The iteration is projected: the total k_i stays >= 0 (no pressure pulls a free surface together) and
+an iteration may take back pressure an earlier one or the warm start put in, as IISPH clamps its
+pressure (Ihmsen et al. 2014); relaxation 0.5 as in IISPH keeps the Jacobi sweep from overshooting.
+The stopping error is that problem's residual: |e_i| where particle i has pressure, max(e_i, 0) where
+it has none.
+
+Warm start (2017 sec. 4.4): the divergence solve starts from half of last step's k (on particles that
+are compressing now, as SPlisHSPlasH's warm start). Warm-starting the constant-density solve is a
+setting, off by default: measured on the hydrostatic tank, carried-over pressure keeps modes the
+density error cannot see (pressure differences between neighbours that cancel in sum_j) and the tank
+churns at about ten times the speed it has without it.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ...settings import Setting
+from ..kernels import kernel_grad_factor
+from .base import PressureSolver
+
+#: the least iterations of either solve (SPlisHSPlasH's m_minIterations)
+MIN_ITERATIONS = 2
+#: particles with fewer fluid + wall neighbours get no divergence correction (SPlisHSPlasH, 3D)
+MIN_DIVERGENCE_NEIGHBOURS = 20
+#: d(k_i + k_b)/dk_i of a wall pair (the mirrored wall value)
+WALL_MIRROR = 2.0
+#: Jacobi relaxation (IISPH's omega)
+RELAXATION = 0.5
+
+
+@njit(cache=True, parallel=True)
+def dfsph_factors(pos, mass, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_count, rho0, out):
+    """out_i = 1 / D_i [m^2] (0 for a particle without neighbours): the 2017 paper's alpha_i / rho_i."""
+    for i in prange(n):
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        squares = 0.0
+        wx = 0.0
+        wy = 0.0
+        wz = 0.0
+        for k in range(nbr_count[i]):
+            j = nbr[i, k]
+            d0 = xi - pos[j, 0]
+            d1 = yi - pos[j, 1]
+            d2 = zi - pos[j, 2]
+            f = mass[j] / rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            gx += f * d0
+            gy += f * d1
+            gz += f * d2
+            squares += f * f * (d0 * d0 + d1 * d1 + d2 * d2)
+        for k in range(wnbr_count[i]):
+            j = wnbr[i, k]
+            d0 = xi - bpos[j, 0]
+            d1 = yi - bpos[j, 1]
+            d2 = zi - bpos[j, 2]
+            f = bpsi[j] / rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            wx += f * d0
+            wy += f * d1
+            wz += f * d2
+        total = (gx + wx) * (gx + WALL_MIRROR * wx) + (gy + wy) * (gy + WALL_MIRROR * wy) + \
+            (gz + wz) * (gz + WALL_MIRROR * wz) + squares
+        out[i] = 1.0 / total if total > 0.0 else 0.0
+
+
+@njit(cache=True, parallel=True)
+def dfsph_errors(pos, vel, mass, density, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_count, rho0,
+                 dt, divergence, factor, ksum, k_out):
+    """One projected Jacobi update: the error e_i of particle i, its new total k_i = max(ksum_i + e_i / D_i, 0)
+    and the change k_out_i = k_i - ksum_i to apply; returns the summed residual of this complementarity
+    problem (|e_i| where particle i has pressure, max(e_i, 0) where it has none).
+
+    divergence: e_i = D rho_i/Dt / rho0 [1/s] (0 target for a neighbour-deficient particle); else the
+    predicted compression rho*_i / rho0 - 1 after moving dt with the current velocities. Clamping the
+    total, not the change, lets an iteration take back pressure that a warm start or an earlier
+    iteration put in too much, as IISPH clamps its pressure (Ihmsen et al. 2014, sec. 3.3)."""
+    total = 0.0
+    for i in prange(n):
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+        rate = 0.0
+        for k in range(nbr_count[i]):
+            j = nbr[i, k]
+            d0 = xi - pos[j, 0]
+            d1 = yi - pos[j, 1]
+            d2 = zi - pos[j, 2]
+            f = mass[j] / rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            rate += f * ((vx - vel[j, 0]) * d0 + (vy - vel[j, 1]) * d1 + (vz - vel[j, 2]) * d2)
+        for k in range(wnbr_count[i]):
+            j = wnbr[i, k]
+            d0 = xi - bpos[j, 0]
+            d1 = yi - bpos[j, 1]
+            d2 = zi - bpos[j, 2]
+            f = bpsi[j] / rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            rate += f * (vx * d0 + vy * d1 + vz * d2)
+        if divergence:
+            e = rate
+            if nbr_count[i] + wnbr_count[i] < MIN_DIVERGENCE_NEIGHBOURS:
+                k_out[i] = -ksum[i]
+                continue
+        else:
+            e = density[i] / rho0 + dt * rate - 1.0
+        k_out[i] = max(ksum[i] + RELAXATION * e * factor[i], 0.0) - ksum[i]
+        total += abs(e) if ksum[i] > 0.0 else max(e, 0.0)
+    return total
+
+
+@njit(cache=True, inline="always")
+def _wall_stiffness(k, lift):
+    """k_i + k_b of a wall pair: the wall value extrapolated hydrostatically from the fluid particle,
+    k_b = max(k_i + lift, 0) with lift = c g.(x_b - x_i) (the pairwise form of Adami et al. 2012
+    eq. 27, as the engine's WCSPH does); no wall pressure where the particle has none."""
+    if k <= 0.0:
+        return 0.0
+    return k + max(k + lift, 0.0)
+
+
+@njit(cache=True, parallel=True)
+def dfsph_correct(pos, mass, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_count, rho0, ksum, k, scale,
+                  lift, gx, gy, gz, vel):
+    """Apply the change k to the totals ksum (before it is added to them):
+
+    v_i -= scale [sum_j V_j (k_i + k_j) grad W_ij + sum_b V_b ((K_i + K_b) - (K'_i + K'_b)) grad W_ib]
+
+    (2017 eq. 9 and 12; K = ksum + k, K' = ksum, wall values from ``_wall_stiffness`` with
+    c = ``lift``). The symmetric fluid form conserves momentum between pairs. It reads only k and
+    ksum, so it runs in place."""
+    for i in prange(n):
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        ki = k[i]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for kk in range(nbr_count[i]):
+            j = nbr[i, kk]
+            both = ki + k[j]
+            if both == 0.0:
+                continue
+            d0 = xi - pos[j, 0]
+            d1 = yi - pos[j, 1]
+            d2 = zi - pos[j, 2]
+            f = mass[j] / rho0 * both * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            ax += f * d0
+            ay += f * d1
+            az += f * d2
+        if ki != 0.0:
+            old = ksum[i]
+            new = old + ki
+            for kk in range(wnbr_count[i]):
+                j = wnbr[i, kk]
+                d0 = xi - bpos[j, 0]
+                d1 = yi - bpos[j, 1]
+                d2 = zi - bpos[j, 2]
+                up = -lift * (gx * d0 + gy * d1 + gz * d2)
+                both = _wall_stiffness(new, up) - _wall_stiffness(old, up)
+                f = bpsi[j] / rho0 * both * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+                ax += f * d0
+                ay += f * d1
+                az += f * d2
+        vel[i, 0] -= scale * ax
+        vel[i, 1] -= scale * ay
+        vel[i, 2] -= scale * az
+
+
+@njit(cache=True, parallel=True)
+def _predict(vel, acc, n, dt, out):
+    """out = v + dt a: the velocity after the non-pressure effects."""
+    for i in prange(n):
+        for a in range(3):
+            out[i, a] = vel[i, a] + dt * acc[i, a]
+
+
+@njit(cache=True, parallel=True)
+def _finish(vel, vstar, n, dt, acc, ksum, density, rho0, kappa, pressure):
+    """a = (v* - v) / dt, so the engine's integration lands on the corrected velocity; kappa = k / dt^2
+    [m^2/s^2] for the warm start; p = kappa rho^2 / rho0 [Pa]."""
+    inv_dt = 1.0 / dt
+    for i in prange(n):
+        for a in range(3):
+            acc[i, a] = (vstar[i, a] - vel[i, a]) * inv_dt
+        kappa[i] = ksum[i] * inv_dt * inv_dt
+        pressure[i] = kappa[i] * density[i] * density[i] / rho0
+
+
+@njit(cache=True, parallel=True)
+def _warm(previous, change, n, fraction, out):
+    """out_i = fraction * previous_i where particle i is compressed now (change_i > 0), else 0."""
+    for i in prange(n):
+        out[i] = fraction * previous[i] if change[i] > 0.0 else 0.0
+
+
+@njit(cache=True, parallel=True)
+def _accumulate(total, k, n):
+    for i in prange(n):
+        total[i] += k[i]
+
+
+class DFSPH(PressureSolver):
+    """Constant-density and divergence-free solves around the effects (SPlisHSPlasH's TimeStepDFSPH)."""
+
+    name = "dfsph"
+    SETTINGS = (
+        Setting("dfsph.density_tolerance", "float", 0.001,
+                "stop the constant-density solve when the mean predicted compression is below this "
+                "(fraction of rho0: 0.001 = 0.1 %)", minimum=1e-7, maximum=0.5),
+        Setting("dfsph.divergence_tolerance", "float", 0.01,
+                "stop the divergence solve when mean(D rho/Dt / rho0) * dt is below this", minimum=1e-7, maximum=1.0),
+        Setting("dfsph.max_iterations", "int", 100, "iteration cap of each solve", minimum=MIN_ITERATIONS,
+                maximum=10000),
+        Setting("dfsph.divergence_solve", "bool", True, "run the divergence-free solve (Bender & Koschier 2017)"),
+        Setting("dfsph.warm_start", "bool", True, "start the divergence solve from the previous step's stiffness"),
+        Setting("dfsph.warm_start_density", "bool", False,
+                "start the constant-density solve from the previous step's stiffness too"),
+    )
+    #: the fraction of last step's k a warm start applies
+    WARM_START_FRACTION = 0.5
+
+    def __init__(self, sim):
+        super().__init__(sim)
+        #: iterations of the last divergence solve
+        self.divergence_iterations = 0
+        #: mean predicted compression the last constant-density solve reached (fraction of rho0)
+        self.density_error = 0.0
+        #: mean(D rho/Dt / rho0) * dt the last divergence solve reached
+        self.divergence_error = 0.0
+        self._capacity = 0
+
+    def _buffers(self) -> None:
+        """Per-particle arrays: warm-start values as pool fields (they follow reorder and retire),
+        scratch arrays sized to the pool."""
+        pool = self.sim.pool
+        self.kappa = pool.add_field("dfsph_kappa")      # [m^2/s^2], constant-density stiffness
+        self.kappa_v = pool.add_field("dfsph_kappa_v")  # [m^2/s], divergence stiffness * dt
+        if pool.capacity > self._capacity:
+            self._capacity = pool.capacity
+            self.factor = np.zeros(pool.capacity)
+            self.k = np.zeros(pool.capacity)
+            self.ksum = np.zeros(pool.capacity)
+            self.vstar = np.zeros((pool.capacity, 3))
+            self.vstar_err = np.zeros(pool.capacity)
+
+    def _common(self):
+        sim = self.sim
+        a, nl, b = sim.pool.arrays, sim.neighbours, sim.walls
+        return (a["position"], a["mass"], sim.pool.n, nl.nbr, nl.count, sim.support, sim.kernel,
+                b.position, b.psi, nl.wall_nbr, nl.wall_count, sim.values["fluid.rest_density"])
+
+    def _solve(self, vel, dt: float, divergence: bool, warm: np.ndarray, tolerance: float) -> tuple[int, float]:
+        """Jacobi iterations on ``vel`` until mean error (x dt for divergence) <= tolerance; returns
+        (iterations, mean error) and leaves the accumulated k in ``self.ksum``."""
+        sim, v = self.sim, self.sim.values
+        pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0 = self._common()
+        density = sim.pool.arrays["density"]
+        scale = 1.0 if divergence else 1.0 / dt
+        g = v.get("gravity", (0.0, 0.0, 0.0))
+        # the hydrostatic wall extrapolation belongs to pressure, k = kappa dt^2 (none in the divergence solve)
+        lift = 0.0 if divergence else dt * dt
+        self.ksum[:n] = 0.0
+        if v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]:
+            # warm-start only particles that are compressed before it (SPlisHSPlasH's warmstartPressureSolve)
+            dfsph_errors(pos, vel, mass, density, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, dt, divergence,
+                         self.factor, self.ksum, self.vstar_err)
+            _warm(warm, self.vstar_err, n, self.WARM_START_FRACTION, self.k)
+            dfsph_correct(pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, self.ksum, self.k, scale,
+                          lift, g[0], g[1], g[2], vel)
+            _accumulate(self.ksum, self.k, n)
+        unit = dt if divergence else 1.0
+        iterations, error = 0, 0.0
+        while iterations < v["dfsph.max_iterations"]:
+            total = dfsph_errors(pos, vel, mass, density, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, dt,
+                                 divergence, self.factor, self.ksum, self.k)
+            error = total / n * unit
+            if error <= tolerance and iterations >= MIN_ITERATIONS:
+                break
+            dfsph_correct(pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, self.ksum, self.k, scale,
+                          lift, g[0], g[1], g[2], vel)
+            _accumulate(self.ksum, self.k, n)
+            iterations += 1
+        sim.count("divergence" if divergence else "pressure")
+        return iterations, error
+
+    def step(self) -> float:
+        sim, v = self.sim, self.sim.values
+        sim.update_neighbours()
+        sim.compute_density()
+        self._buffers()
+        n = sim.pool.n
+        a = sim.pool.arrays
+        if n == 0:
+            sim.apply_effects()
+            dt = sim.choose_dt(0.0)
+            sim.integrate(dt)
+            sim.enforce_boundaries(dt)
+            sim.emit(dt)
+            return dt
+        with sim.timed("divergence"):
+            pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0 = self._common()
+            dfsph_factors(pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, self.factor)
+            if v["dfsph.divergence_solve"]:
+                dt_prev = sim.dt if sim.dt > 0.0 else v["time.dt_max"]
+                self.divergence_iterations, self.divergence_error = self._solve(
+                    a["velocity"], dt_prev, True, self.kappa_v, v["dfsph.divergence_tolerance"])
+                self.kappa_v[:n] = self.ksum[:n]
+            else:
+                self.divergence_iterations, self.divergence_error = 0, 0.0
+        sim.apply_effects()
+        dt = sim.choose_dt(0.0)
+        with sim.timed("pressure"):
+            _predict(a["velocity"], a["acceleration"], n, dt, self.vstar)
+            np.multiply(self.kappa[:n], dt * dt, out=self.k[:n])
+            self.iterations, self.density_error = self._solve(self.vstar, dt, False, self.k,
+                                                              v["dfsph.density_tolerance"])
+            _finish(a["velocity"], self.vstar, n, dt, a["acceleration"], self.ksum, a["density"], rho0,
+                    self.kappa, a["pressure"])
+        sim.integrate(dt)
+        sim.enforce_boundaries(dt)
+        sim.emit(dt)
+        return dt
