@@ -15,6 +15,8 @@ COMMANDS = {
     "pipeline": "PointCloud2 encode time and cloud delivery into Rerun",
     "accuracy": "accuracy-cost sweep over solver, spacing, time step and kernel",
     "peers": "against SPlisHSPlasH on its own dam break",
+    "scaling": "cost per step from 10k to 200k particles (fitted exponent), peak RSS, steady memory",
+    "realtime": "largest fountain at real time with the node and bridge; node start-up to first cloud",
     "surface": "surface-mesh reconstruction time",
 }
 

@@ -58,31 +58,34 @@ def case_scene(solver: str = "wcsph", n_side: int | None = None, seconds: float 
     scene = Scene.load(CASE)
     if n_side is not None:
         scene = scene.with_overrides(_rescaled_geometry(scene, n_side))
-    return with_solver(scene, solver)
+    return with_solver(scene, solver, pair_overrides(solver))
 
 
-def with_solver(scene, solver: str):
-    """``scene`` with the pair's solver and time-step settings (dropping the settings the other
-    solver declared, which the new scene would reject)."""
+def pair_overrides(solver: str) -> dict:
+    """Our settings of one pair: its time step and, for DFSPH, SPlisHSPlasH's tolerances."""
+    values = {k: v for k, v in OURS[solver].items() if "." in k}
+    if solver == "dfsph":
+        values.update({f"dfsph.{name}": val for name, val in DFSPH_TOLERANCE.items()})
+    return values
+
+
+def with_solver(scene, solver: str, overrides: dict | None = None):
+    """``scene`` run by ``solver``, with dotted ``overrides``; settings that only the old solver
+    declared are dropped (the new scene would reject them). An override the new scene does not
+    declare is an error: a renamed setting must not silently change the case."""
     from fountain_sim.sph import Scene
     from fountain_sim.sph.scene import component_settings
-    from fountain_sim.sph.solvers import SOLVERS
 
-    if solver not in SOLVERS:
-        raise KeyError(solver)
     data = scene.to_dict()
     data["solver"] = solver
     keep = component_settings(solver, data["effects"], scene.has_emitter)
-    for key, val in OURS[solver].items():
-        if "." in key:
-            section, sub = key.split(".", 1)
-            data.setdefault(section, {})[sub] = val
-    for name, val in DFSPH_TOLERANCE.items() if solver == "dfsph" else ():
-        if f"dfsph.{name}" not in keep:  # renamed in the solver: the pair would not be the same case
-            raise KeyError(f"dfsph.{name} is not a setting of our DFSPH (it has: {', '.join(keep.keys())})")
-        data.setdefault("dfsph", {})[name] = val
+    for key, val in (overrides or {}).items():
+        if key not in keep:
+            raise KeyError(f"{key} is not a setting of solver {solver!r} here (have: {', '.join(keep.keys())})")
+        section, sub = key.split(".", 1)
+        data.setdefault(section, {})[sub] = val
     for section in list(data):
-        if isinstance(data[section], dict) and section not in ("emitter",):
+        if isinstance(data[section], dict) and section != "emitter":
             for sub in list(data[section]):
                 if f"{section}.{sub}" not in keep:
                     del data[section][sub]
@@ -180,6 +183,7 @@ def run_ours(scene, seconds: float, threads: int) -> dict:
     sim.reset()
     rho0 = scene.values["fluid.rest_density"]
     walls, dts, iters, comp = [], [], [], []
+    stages: dict[str, float] = {}
     while sim.time < seconds - 1e-9:
         t0 = time.perf_counter()
         dt = sim.step()
@@ -187,7 +191,11 @@ def run_ours(scene, seconds: float, threads: int) -> dict:
         dts.append(dt)
         iters.append(_our_iterations(sim))
         comp.append(float(np.maximum(sim.state.density / rho0 - 1.0, 0.0).mean()))
-    return _summary("ours", sim.stats()["alive"], walls, dts, iters, comp)
+        for stage, wall in sim.stage_s.items():
+            stages[stage] = stages.get(stage, 0.0) + wall
+    result = _summary("ours", sim.stats()["alive"], walls, dts, iters, comp)
+    result["stages_ms"] = {k: 1e3 * v / len(walls) for k, v in stages.items()}
+    return result
 
 
 def _our_iterations(sim) -> str:
@@ -243,14 +251,20 @@ def run_peer(scene, solver: str, seconds: float, threads: int) -> dict:
         raise RuntimeError(f"SPlisHSPlasH exited {rc}; log {log_path}: " + " | ".join(tail))
     result = json.loads(result_path.read_text())
     result["log"] = str(log_path)
-    result["simstep_ms"] = _simstep_ms(log_path.read_text(errors="replace"))
+    log = log_path.read_text(errors="replace")
+    result["simstep_ms"] = _simstep_ms(log)
+    result["stages_ms"] = {k: v for k, v in _peer_stages(log).items() if k != "SimStep"}
     return result
 
 
 def _simstep_ms(log: str) -> float:
     """SPlisHSPlasH's own 'Average time: SimStep' [ms] (a cross-check of the callback timing)."""
-    m = re.search(r"Average time: SimStep: ([0-9.eE+-]+) ms", log)
-    return float(m.group(1)) if m else math.nan
+    return _peer_stages(log).get("SimStep", math.nan)
+
+
+def _peer_stages(log: str) -> dict[str, float]:
+    """SPlisHSPlasH's timing log: stage name -> average ms per call ('Average time: NAME: X ms')."""
+    return {m.group(1): float(m.group(2)) for m in re.finditer(r"Average time: ([^:]+): ([0-9.eE+-]+) ms", log)}
 
 
 def _worker(scene_path: str, result_path: str) -> int:
@@ -299,18 +313,17 @@ def load_line() -> str:
     return f"load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cores"
 
 
-def table(rows: list[dict]) -> list[str]:
-    head = ["run", "particles", "wall s/sim s", "ms/step", "mean dt ms", "particle-steps/s", "iterations",
-            "compression mean %", "worst %"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in rows:
-        if "error" in r:
-            lines.append(f"| {r['label']} | {r['error']} |" + " |" * (len(head) - 2))
-            continue
-        lines.append(f"| {r['label']} | {r['particles']} | {r['wall_per_sim_s']:.2f} | {r['ms_per_step']:.1f} | "
-                     f"{r['mean_dt_ms']:.3f} | {r['particle_steps_per_s']:.3g} | {r['iterations']} | "
-                     f"{r['compression_mean_pct']:.4f} | {r['compression_worst_pct']:.4f} |")
-    return lines
+TABLE_HEAD = ["| run | particles | wall s/sim s | ms/step | mean dt ms | particle-steps/s | iterations | "
+              "compression mean % | worst % | load |", "|---|---|---|---|---|---|---|---|---|---|"]
+
+
+def table_row(r: dict) -> str:
+    """One run as a table row; ``load`` is the 1-minute load average when the run started."""
+    if "error" in r:
+        return f"| {r['label']} | {r['error']} |" + " |" * 8
+    return (f"| {r['label']} | {r['particles']} | {r['wall_per_sim_s']:.2f} | {r['ms_per_step']:.1f} | "
+            f"{r['mean_dt_ms']:.3f} | {r['particle_steps_per_s']:.3g} | {r['iterations']} | "
+            f"{r['compression_mean_pct']:.4f} | {r['compression_worst_pct']:.4f} | {r['load']:.1f} |")
 
 
 def ratios(ours: dict, theirs: dict, solver: str) -> str:
@@ -367,35 +380,45 @@ def main(argv: list[str]) -> int:
           f"{args.threads} threads; {load_line()}")
     if not have_peer and not args.no_peer:
         print("SPlisHSPlasH: not installed (launch_scripts/install_peers, or pass --install); our side only")
+    print("\n".join(TABLE_HEAD), flush=True)
     rows, notes = [], []
+
+    def record(row: dict) -> dict:
+        rows.append(row)
+        print(table_row(row), flush=True)
+        return row
+
     for solver in args.solvers:
-        pair = {}
+        scene = case_scene(solver if solver in SOLVERS else "wcsph", n_side)
+        load = os.getloadavg()[0]
         if solver in SOLVERS:
-            scene = case_scene(solver, n_side)
-            pair["ours"] = {"label": f"ours {solver}", **run_ours(scene, seconds, args.threads)}
+            ours = record({"label": f"ours {solver}", "load": load, **run_ours(scene, seconds, args.threads)})
         else:
-            scene = case_scene("wcsph", n_side)
-            pair["ours"] = {"label": f"ours {solver}", "error": f"no {solver!r} solver yet (have: {', '.join(SOLVERS)})"}
-        if have_peer:
-            try:
-                pair["peer"] = {"label": f"SPlisHSPlasH {solver}", **run_peer(scene, solver, seconds, args.threads)}
-                notes.append(f"SPlisHSPlasH {solver}: set-up and first step {pair['peer']['init_s']:.1f} s (untimed), "
-                             f"its own SimStep average {pair['peer']['simstep_ms']:.1f} ms")
-            except RuntimeError as e:
-                pair["peer"] = {"label": f"SPlisHSPlasH {solver}", "error": str(e)}
-        rows += list(pair.values())
-        if have_peer:
-            notes.append(ratios(pair["ours"], pair["peer"], solver))
-    lines = table(rows)
-    print("\n".join(lines))
+            ours = record({"label": f"ours {solver}", "error": f"no {solver!r} solver (have: {', '.join(SOLVERS)})"})
+        if not have_peer:
+            continue
+        load = os.getloadavg()[0]
+        try:
+            peer = record({"label": f"SPlisHSPlasH {solver}", "load": load,
+                           **run_peer(scene, solver, seconds, args.threads)})
+            notes.append(f"SPlisHSPlasH {solver}: set-up and first step {peer['init_s']:.1f} s (untimed), "
+                         f"its own SimStep average {peer['simstep_ms']:.1f} ms")
+        except RuntimeError as e:
+            peer = record({"label": f"SPlisHSPlasH {solver}", "error": str(e)})
+        notes.append(ratios(ours, peer, solver))
+    for r in rows:
+        if "stages_ms" in r:
+            notes.append(f"{r['label']} stages, ms per step (per call for SPlisHSPlasH): "
+                         + ", ".join(f"{k} {v:.1f}" for k, v in r["stages_ms"].items() if v >= 0.05))
     for note in notes:
         print(note)
     print(f"after the runs: {load_line()}")
     if args.readme:
-        cmd = "fountain_bench peers " + " ".join(argv)
-        update_readme("peers", [f"**Against SPlisHSPlasH 2.19** (`{cmd.strip()}`; its dam break at radius 0.015 m, "
-                                f"{seconds:g} s simulated, {args.threads} threads; {load_line()} at the end):", ""]
-                      + lines + [""] + [f"- {n}" for n in notes])
+        cmd = ("fountain_bench peers " + " ".join(argv)).strip()
+        update_readme("peers", [f"**Against SPlisHSPlasH 2.19** (`{cmd}`; its dam break at radius 0.015 m, "
+                                f"{seconds:g} s simulated, {args.threads} threads; {load_line()} at the end; "
+                                "the load column is the 1-minute load average as each run started):", ""]
+                      + TABLE_HEAD + [table_row(r) for r in rows] + [""] + [f"- {n}" for n in notes])
     return 0
 
 

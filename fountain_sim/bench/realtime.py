@@ -1,0 +1,268 @@
+"""``fountain_bench realtime``: the largest fountain that runs in real time, and the node's start-up.
+
+Real time. The real node (``fountain_sim``, 30 Hz clouds, the given thread count) and the real bridge
+(``fountain_bridge`` recording to an .rrd file, so no viewer or port is needed) run the ``fountain``
+scene with more water in its basin: the count is set by the basin's water depth (the wall is raised
+to stay 0.05 m above it), the jets and the emitter stay as they are. After the emitted particles have
+reached their steady number (one lifetime, 4 s), ``/fountain/stats`` and ``/fountain/particles`` are
+read for a window of wall time: the run holds when the simulated time advanced at least 0.98 x the
+wall time (the node paces itself to 1.0 exactly when it keeps up) and clouds arrived at >= 29 Hz.
+
+Start-up. With the compile cache warm (a first launch warms it), the wall time from launching the
+node to the first cloud arriving on ``/fountain/particles``.
+
+ROS: discovery on localhost only, and a ROS_DOMAIN_ID of its own, locked as the tests lock theirs.
+"""
+from __future__ import annotations
+
+import argparse
+import fcntl
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import yaml
+
+from fountain_sim.bench.peers import ROOT, load_line, update_readme, with_solver
+
+WORK = ROOT / "build" / "realtime"
+#: steady count of emitted particles (rate 300/s x lifetime 4 s) and how long it takes to get there
+EMITTER_LIFETIME_S = 4.0
+HOLD_FACTOR = 0.98
+HOLD_CLOUD_HZ = 29.0
+
+
+def take_domain_id() -> tuple[int, object]:
+    """The first ROS_DOMAIN_ID in 1..100 whose lock file (shared with the test sessions) is free."""
+    lock_dir = Path(tempfile.gettempdir()) / "fountain_sim_domains"
+    lock_dir.mkdir(exist_ok=True)
+    for domain in range(1, 101):
+        handle = open(lock_dir / f"{domain}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        return domain, handle
+    raise RuntimeError("no free ROS_DOMAIN_ID in 1..100")
+
+
+def fountain_with(count: int, solver: str | None = None) -> tuple[Path, int]:
+    """A fountain scene file whose basin water plus steady spray is about ``count`` particles (run by
+    ``solver`` with its default settings, else the scene's own); returns (path, particles at start)."""
+    from fountain_sim.sph import Scene, Simulation
+
+    base = Scene.load("fountain")
+    if solver and solver != base.solver:
+        base = with_solver(base, solver)
+    data = base.to_dict()
+    emitted = int(data["emitter"].get("rate", 300.0) * data["particles"]["lifetime"])
+    depth0 = data["fluid_blocks"][0]["depth"]
+    per_metre = Simulation(base).initial_count / depth0
+    s = data["fluid"]["spacing"]
+    depth = max(s, round(max(count - emitted, s * per_metre) / per_metre / s) * s)
+    data["fluid_blocks"][0]["depth"] = depth
+    basin = next(b for b in data["boundaries"] if b["type"] == "basin")
+    basin["height"] = max(basin["height"], depth + 0.05)
+    data["name"] = f"fountain_{count}_{base.solver}"
+    data["description"] = f"fountain with {depth:.3f} m of water in the basin (fountain_bench realtime)"
+    initial = Simulation(Scene.from_dict(data)).initial_count
+    data["particles"]["max_count"] = initial + emitted + 500
+    WORK.mkdir(parents=True, exist_ok=True)
+    path = WORK / f"fountain_{count}_{base.solver}.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    Scene.load(str(path))  # validates
+    return path, initial
+
+
+class Listener:
+    """Counts clouds and keeps (receive time, sim time, alive, achieved factor) of every SimStats."""
+
+    def __init__(self):
+        import rclpy
+        from fountain_msgs.msg import SimStats
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from sensor_msgs.msg import PointCloud2
+
+        from fountain_sim.ros import PARTICLES_TOPIC, STATS_TOPIC
+        from fountain_sim.ros.sim_node import PARTICLES_QOS, STATS_QOS
+
+        rclpy.init(args=[])
+        self.node = Node("fountain_bench_realtime")
+        self.lock = threading.Lock()
+        self.clouds: list[tuple[float, int]] = []
+        self.stats: list[tuple[float, float, int, float]] = []
+        self.node.create_subscription(PointCloud2, PARTICLES_TOPIC, self._cloud, PARTICLES_QOS)
+        self.node.create_subscription(SimStats, STATS_TOPIC, self._stats, STATS_QOS)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _cloud(self, msg) -> None:
+        with self.lock:
+            self.clouds.append((time.monotonic(), msg.width * msg.height))
+
+    def _stats(self, msg) -> None:
+        with self.lock:
+            self.stats.append((time.monotonic(), msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
+                               msg.particles_alive, msg.real_time_factor))
+
+    def clear(self) -> None:
+        with self.lock:
+            self.clouds.clear()
+            self.stats.clear()
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.thread.join(timeout=5.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def launch(argv: list[str], log: Path) -> subprocess.Popen:
+    return subprocess.Popen(argv, stdout=open(log, "w"), stderr=subprocess.STDOUT, cwd=str(ROOT),
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"), start_new_session=True)
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """SIGINT the process group we started, then SIGKILL after 15 s."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+
+
+def node_argv(scene: str, threads: int) -> list[str]:
+    return ["fountain_sim", "--ros-args", "-p", f"scene:={scene}", "-p", f"threads:={threads}",
+            "-p", "publish_rate:=30.0"]
+
+
+def wait_for(cond, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def startup(listener: Listener, threads: int) -> float:
+    """Seconds from launching the node (default fountain scene) to the first cloud received."""
+    listener.clear()
+    t0 = time.monotonic()
+    proc = launch(node_argv("fountain", threads), WORK / "startup.log")
+    try:
+        if not wait_for(lambda: bool(listener.clouds) or proc.poll() is not None, 120.0) or not listener.clouds:
+            raise RuntimeError(f"no cloud from the node (log {WORK / 'startup.log'})")
+        return listener.clouds[0][0] - t0
+    finally:
+        stop(proc)
+
+
+def realtime_run(listener: Listener, count: int, solver: str | None, threads: int, window_s: float,
+                 bridge: bool) -> dict:
+    """Run the node (and bridge) on the fountain of about ``count`` particles; measure a window."""
+    path, initial = fountain_with(count, solver)
+    listener.clear()
+    procs = [launch(node_argv(str(path), threads), WORK / f"node_{count}.log")]
+    rrd = WORK / f"bridge_{count}.rrd"
+    if bridge:
+        procs.append(launch(["fountain_bridge", "--ros-args", "-p", f"rerun:=save:{rrd}"], WORK / f"bridge_{count}.log"))
+    try:
+        if not wait_for(lambda: bool(listener.clouds) or procs[0].poll() is not None, 120.0) or not listener.clouds:
+            raise RuntimeError(f"no cloud from the node (log {WORK / f'node_{count}.log'})")
+        time.sleep(EMITTER_LIFETIME_S + 1.0)  # the spray reaches its steady number
+        listener.clear()
+        time.sleep(window_s)
+        with listener.lock:
+            stats, clouds = list(listener.stats), list(listener.clouds)
+        if any(p.poll() is not None for p in procs):
+            raise RuntimeError(f"a process exited early (logs in {WORK})")
+    finally:
+        for p in procs:
+            stop(p)
+        rrd.unlink(missing_ok=True)
+    if len(stats) < 2 or len(clouds) < 2:
+        raise RuntimeError("too few messages in the window")
+    factor = (stats[-1][1] - stats[0][1]) / (stats[-1][0] - stats[0][0])
+    hz = (len(clouds) - 1) / (clouds[-1][0] - clouds[0][0])
+    particles = round(sum(s[2] for s in stats) / len(stats))
+    return {"count": count, "particles": particles, "initial": initial, "factor": factor,
+            "factor_min": min(s[3] for s in stats), "cloud_hz": hz,
+            "holds": factor >= HOLD_FACTOR and hz >= HOLD_CLOUD_HZ}
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fountain_bench realtime", description=__doc__.splitlines()[0])
+    parser.add_argument("--counts", type=int, nargs="+", default=[1500, 3000, 5000, 8000, 10000, 12000],
+                        help="particle counts to try, ascending (basin water + steady spray)")
+    parser.add_argument("--window", type=float, default=6.0, help="wall seconds measured per count")
+    parser.add_argument("--threads", type=int, default=2, help="the node's numba threads")
+    parser.add_argument("--solver", choices=("wcsph", "dfsph"), help="run the fountain with this solver "
+                        "(its default settings) instead of the scene's own")
+    parser.add_argument("--no-bridge", action="store_true", help="run the node alone")
+    parser.add_argument("--startup-runs", type=int, default=2, help="launches timed (the first warms the cache)")
+    parser.add_argument("--quick", action="store_true", help="one small count, a 2 s window, one start-up")
+    parser.add_argument("--readme", action="store_true", help="write the results into README.md's speed section")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.counts, args.window, args.startup_runs = [3000], 2.0, 1
+    domain, _lock = take_domain_id()
+    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    WORK.mkdir(parents=True, exist_ok=True)
+    bridge = not args.no_bridge
+    print(f"fountain_bench realtime: fountain ({args.solver or 'its own solver'}), 30 Hz clouds, bridge {'on (recording to .rrd)' if bridge else 'off'}, "
+          f"{args.threads} threads, ROS_DOMAIN_ID {domain}; {load_line()}")
+    listener = Listener()
+    try:
+        starts = [startup(listener, args.threads) for _ in range(args.startup_runs)]
+        print(f"start-up, launch to first cloud: {', '.join(f'{s:.2f} s' for s in starts)} "
+              f"(the first run {'may include' if len(starts) > 1 else 'includes any'} compiling)")
+        print(f"{'asked':>6} {'alive':>6} {'at start':>8} {'sim s/wall s':>12} {'min factor':>10} {'clouds Hz':>9}  holds")
+        rows = []
+        for count in args.counts:
+            try:
+                r = realtime_run(listener, count, args.solver, args.threads, args.window, bridge)
+            except RuntimeError as e:
+                print(f"{count:>6} failed: {e}")
+                break
+            rows.append(r)
+            print(f"{count:>6} {r['particles']:>6} {r['initial']:>8} {r['factor']:>12.3f} {r['factor_min']:>10.3f} "
+                  f"{r['cloud_hz']:>9.1f}  {'yes' if r['holds'] else 'no'}")
+            if not r["holds"]:
+                break
+    finally:
+        listener.close()
+    held = [r for r in rows if r["holds"]]
+    best = f"{held[-1]['particles']} particles" if held else "none of the counts tried"
+    summary = f"largest that holds real time (>= {HOLD_FACTOR} sim s per wall s, >= {HOLD_CLOUD_HZ:g} Hz clouds): {best}"
+    print(summary)
+    print(f"after the runs: {load_line()}")
+    if args.readme:
+        cmd = ("fountain_bench realtime " + " ".join(argv)).strip()
+        lines = [f"**Real time and start-up** (`{cmd}`; fountain, {args.solver or 'its own solver'}, node + "
+                 f"{'bridge' if bridge else 'no bridge'}, {args.threads} "
+                 f"threads; {load_line()} at the end):", "",
+                 "| particles alive | sim s / wall s | clouds Hz | holds |", "|---|---|---|---|"]
+        lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {'yes' if r['holds'] else 'no'} |"
+                  for r in rows]
+        lines += ["", f"- {summary}", f"- start-up, launch to first cloud (cache warm): {starts[-1]:.2f} s"]
+        update_readme("realtime", lines)
+    return 0 if rows else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,171 @@
+"""``fountain_bench scaling``: cost per step from 10k to 200k particles, its fitted exponent, memory.
+
+Growth: the peer dam break (``fountain_bench peers``' case) rescaled to an n^3 block at the same
+spacing, the whole tank scaled with it, for n^3 from about 10k to 200k fluid particles. Each size runs
+in a fresh process (so its peak RSS is its own): a few untimed warm-up steps, then the median ms per
+step; the exponent is the least-squares slope of log(ms/step) against log(fluid particles). Walls grow
+as n^2, so the boundary-particle count is printed too.
+
+Memory: the ``fountain`` scene with its lifetime cut to 0.5 s, so that the pool recycles within the
+run: resident memory after a warm-up second, then sampled every 0.25 s of simulated time; steady means
+it stays flat while particles keep being retired and re-emitted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from fountain_sim.bench.peers import ROOT, case_scene, load_line, update_readme
+
+DEFAULT_SIZES = (10_000, 20_000, 50_000, 100_000, 200_000)
+
+
+def rss_mb() -> tuple[float, float]:
+    """(resident, peak resident) memory of this process [MiB], from /proc/self/status."""
+    found = {}
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(("VmRSS:", "VmHWM:")):
+                key, kb = line.split()[:2]
+                found[key] = int(kb) / 1024.0
+    return found["VmRSS:"], found["VmHWM:"]
+
+
+def _set_threads(threads: int) -> None:
+    import numba
+
+    numba.set_num_threads(threads)
+
+
+def one_size(n_side: int, solver: str, steps: int, warmup: int, threads: int) -> dict:
+    """Median ms/step of the n_side^3 dam break (run in its own process by ``main``)."""
+    from fountain_sim.sph import Simulation
+
+    _set_threads(threads)
+    t0 = time.perf_counter()
+    sim = Simulation(case_scene(solver, n_side))
+    build_s = time.perf_counter() - t0
+    for _ in range(warmup):
+        sim.step()
+    rss_warm, _ = rss_mb()
+    walls, stages, iters = [], [], []
+    for _ in range(steps):
+        sim.step()
+        st = sim.stats()
+        walls.append(st["step_wall_s"])
+        stages.append(st["stage_s"])
+        iters.append(st["solver_iterations"])
+    rss_end, peak = rss_mb()
+    st = sim.stats()
+    stage_ms = {k: 1e3 * float(np.median([s.get(k, 0.0) for s in stages])) for k in stages[-1]}
+    return {"fluid": st["alive"], "boundary": st["boundary_particles"], "ms_per_step": 1e3 * float(np.median(walls)),
+            "iterations": float(np.mean(iters)), "stage_ms": stage_ms, "build_s": build_s,
+            "rss_warm_mb": rss_warm, "rss_end_mb": rss_end, "peak_rss_mb": peak}
+
+
+def memory_run(warm_s: float, window_s: float, threads: int) -> dict:
+    """Resident memory of the fountain (lifetime 0.5 s) after ``warm_s``, then every 0.25 s for ``window_s``."""
+    from fountain_sim.sph import Scene, Simulation
+
+    _set_threads(threads)
+    sim = Simulation(Scene.load("fountain").with_overrides({"particles.lifetime": 0.5}))
+    sim.advance(warm_s)
+    samples = [rss_mb()[0]]
+    recycled0 = sim.stats()["recycled"]
+    t = 0.0
+    while t < window_s - 1e-9:
+        sim.advance(0.25)
+        t += 0.25
+        samples.append(rss_mb()[0])
+    st = sim.stats()
+    return {"samples_mb": samples, "alive": st["alive"], "recycled_in_window": st["recycled"] - recycled0,
+            "steps": st["step"], "peak_rss_mb": rss_mb()[1]}
+
+
+def _child(args: list[str]) -> dict:
+    """Run ``--child ...`` of this module in a fresh interpreter; returns its JSON line."""
+    env = dict(os.environ, NUMBA_NUM_THREADS=os.environ.get("NUMBA_NUM_THREADS", "2"))
+    out = subprocess.run([sys.executable, "-m", "fountain_sim.bench.scaling", "--child", *args], env=env,
+                         capture_output=True, text=True, cwd=str(ROOT))
+    if out.returncode != 0:
+        raise RuntimeError(f"child {' '.join(args)} exited {out.returncode}: {out.stderr.strip()[-400:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def fit_exponent(particles, ms) -> float:
+    """Slope of log(ms/step) against log(particles), least squares."""
+    if len(particles) < 2:
+        return math.nan
+    return float(np.polyfit(np.log(particles), np.log(ms), 1)[0])
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fountain_bench scaling", description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES), help="fluid particles (about)")
+    parser.add_argument("--solver", default="wcsph", choices=("wcsph", "dfsph"))
+    parser.add_argument("--steps", type=int, default=20, help="timed steps per size (median printed)")
+    parser.add_argument("--warmup", type=int, default=3, help="untimed steps first")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--memory-seconds", type=float, default=1.5, help="simulated seconds of the memory window")
+    parser.add_argument("--quick", action="store_true", help="two tiny sizes, 3 steps, a short memory window")
+    parser.add_argument("--readme", action="store_true", help="write the results into README.md's speed section")
+    parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        kind, *rest = args.child
+        if kind == "size":
+            n_side, solver, steps, warmup, threads = rest
+            result = one_size(int(n_side), solver, int(steps), int(warmup), int(threads))
+        else:
+            warm_s, window_s, threads = rest
+            result = memory_run(float(warm_s), float(window_s), int(threads))
+        print(json.dumps(result))
+        return 0
+    if args.quick:
+        args.sizes, args.steps, args.warmup, args.memory_seconds = [1000, 3000], 3, 1, 0.25
+    warm_s = 0.1 if args.quick else 1.0
+    print(f"fountain_bench scaling: {args.solver}, peer dam break rescaled, {args.threads} threads; {load_line()}")
+    head = (f"{'fluid':>8} {'boundary':>8} {'ms/step':>8} {'us/particle':>11} {'iters':>5} {'peak MiB':>8}  "
+            "stages ms")
+    print(head)
+    rows = []
+    for size in args.sizes:
+        n_side = max(4, round(size ** (1.0 / 3.0)))
+        r = _child(["size", str(n_side), args.solver, str(args.steps), str(args.warmup), str(args.threads)])
+        rows.append(r)
+        stages = ", ".join(f"{k} {v:.1f}" for k, v in r["stage_ms"].items() if v >= 0.05)
+        print(f"{r['fluid']:>8} {r['boundary']:>8} {r['ms_per_step']:>8.1f} {1e3 * r['ms_per_step'] / r['fluid']:>11.2f} "
+              f"{r['iterations']:>5.1f} {r['peak_rss_mb']:>8.0f}  {stages}")
+    exponent = fit_exponent([r["fluid"] for r in rows], [r["ms_per_step"] for r in rows])
+    biggest = max(rows, key=lambda r: r["fluid"])
+    print(f"fitted exponent: ms/step ~ N^{exponent:.3f} over {rows[0]['fluid']}..{biggest['fluid']} fluid particles")
+    print(f"peak RSS at {biggest['fluid']} particles: {biggest['peak_rss_mb']:.0f} MiB "
+          f"(resident after warm-up {biggest['rss_warm_mb']:.0f}, after the timed steps {biggest['rss_end_mb']:.0f})")
+    mem = _child(["memory", str(warm_s), str(args.memory_seconds), str(args.threads)])
+    s = mem["samples_mb"]
+    steady = (f"memory: fountain (lifetime 0.5 s), resident after {warm_s:g} s {s[0]:.1f} MiB, then every 0.25 s: "
+              f"{' '.join(f'{x:.1f}' for x in s[1:])} MiB (growth {s[-1] - s[0]:+.1f} MiB over {args.memory_seconds:g} s "
+              f"while {mem['recycled_in_window']} particles were recycled; {mem['alive']} alive)")
+    print(steady)
+    print(f"after the runs: {load_line()}")
+    if args.readme:
+        cmd = ("fountain_bench scaling " + " ".join(argv)).strip()
+        lines = [f"**Growth and memory** (`{cmd}`; {args.solver}, {args.threads} threads; {load_line()} at the end):", "",
+                 "| fluid particles | boundary particles | ms/step | µs/particle-step | peak RSS MiB |", "|---|---|---|---|---|"]
+        lines += [f"| {r['fluid']} | {r['boundary']} | {r['ms_per_step']:.1f} | {1e3 * r['ms_per_step'] / r['fluid']:.2f} | "
+                  f"{r['peak_rss_mb']:.0f} |" for r in rows]
+        lines += ["", f"- fitted exponent: ms/step ~ N^{exponent:.3f}",
+                  f"- peak RSS at {biggest['fluid']} particles: {biggest['peak_rss_mb']:.0f} MiB", f"- {steady}"]
+        update_readme("scaling", lines)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

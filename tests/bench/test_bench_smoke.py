@@ -1,0 +1,70 @@
+"""Smoke tests of the speed benchmarks (peers, scaling, realtime): each runs for real at a tiny size
+and prints its numbers. No timing is asserted: only that every command still runs end to end."""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+
+from fountain_sim.bench import peers
+
+NUMBER = r"[0-9][0-9.e+]*"
+
+
+def bench(*args: str, timeout: float = 300.0) -> str:
+    out = subprocess.run([sys.executable, "-c", "import sys; from fountain_sim.bench import main; "
+                          "sys.exit(main(sys.argv[1:]))", *args], capture_output=True, text=True,
+                         timeout=timeout, cwd=str(peers.ROOT))
+    assert out.returncode == 0, out.stdout + out.stderr
+    return out.stdout
+
+
+def test_peers_quick_runs_both_solvers_on_both_sides():
+    text = bench("peers", "--quick", "--threads", "1")
+    assert "load average" in text
+    for solver in ("dfsph", "wcsph"):
+        assert re.search(rf"^\| ours {solver} \| 1000 \| {NUMBER} \|", text, re.M), text
+        if peers.peer_python().exists():  # the optional SPlisHSPlasH venv: same case, same particles
+            assert re.search(rf"^\| SPlisHSPlasH {solver} \| 1000 \| {NUMBER} \|", text, re.M), text
+            assert re.search(rf"^{solver}: wall per simulated second ours/theirs = {NUMBER}", text, re.M), text
+    if not peers.peer_python().exists():
+        assert "SPlisHSPlasH: not installed" in text
+
+
+def test_peer_scene_is_our_case_turned_y_up():
+    scene = peers.case_scene("dfsph", n_side=10)
+    config = peers.splash_scene(scene, "dfsph", 0.02)
+    block = config["FluidBlocks"][0]
+    r = config["Configuration"]["particleRadius"]
+    assert r == 0.5 * scene.values["fluid.spacing"]
+    # SPlisHSPlasH puts (end - start) / 2r - 1 particles per edge: 10 on each axis
+    edges = [round((e - s) / (2 * r)) - 1 for s, e in zip(block["start"], block["end"])]
+    assert edges == [10, 10, 10]
+    assert config["Configuration"]["gravitation"] == [0.0, -9.81, -0.0]
+    assert config["Configuration"]["DFSPH"]["maxError"] == 0.05  # percent: our density_tolerance 0.0005
+    assert scene.values["dfsph.density_tolerance"] == 0.0005
+
+
+def test_scaling_quick_prints_exponent_and_memory():
+    text = bench("scaling", "--quick", "--threads", "1")
+    assert re.search(rf"fitted exponent: ms/step ~ N\^-?{NUMBER}", text), text
+    assert re.search(rf"peak RSS at {NUMBER} particles: {NUMBER} MiB", text), text
+    assert re.search(r"memory: fountain .*\(growth [+-]", text), text
+
+
+def test_realtime_quick_runs_node_and_bridge():
+    text = bench("realtime", "--quick", "--threads", "1", timeout=400.0)
+    assert re.search(rf"start-up, launch to first cloud: {NUMBER} s", text), text
+    assert re.search(rf"^\s+3000\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+(yes|no)$", text, re.M), text
+
+
+def test_readme_blocks_of_other_commands_stay(tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n<!-- speed:begin (generated) -->\n*Not yet generated.*\n<!-- speed:end -->\ntail\n")
+    peers.update_readme("peers", ["first"], readme)
+    peers.update_readme("scaling", ["growth"], readme)
+    peers.update_readme("peers", ["second"], readme)
+    text = readme.read_text()
+    assert "first" not in text and "Not yet generated" not in text
+    assert text.index("<!-- peers -->\nsecond\n<!-- /peers -->") < text.index("<!-- scaling -->\ngrowth\n")
+    assert text.endswith("<!-- speed:end -->\ntail\n")
