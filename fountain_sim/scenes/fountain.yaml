@@ -3,7 +3,7 @@
 # recycling after a lifetime, and a basin that starts with water in it.
 name: fountain
 description: two-storey fountain from the original report, basin with initial water
-domain: {min: [-0.5, -0.5, -0.05], max: [0.5, 0.5, 3.0]}
+domain: {min: [-1.5, -1.5, -0.05], max: [1.5, 1.5, 3.0]}
 fluid:
   rest_density: 1000.0
   spacing: 0.025
@@ -13,7 +13,7 @@ fluid:
   eos: tait
   viscosity: 0.002          # the report's Laplacian viscosity [m^2/s]
 solver: wcsph
-effects: [gravity, viscosity]
+effects: [gravity, viscosity, floor]   # floor: the ground around the basin, for splashes
 gravity: [0.0, 0.0, -9.81]
 time: {cfl: 0.4, dt_max: 0.002}
 particles: {max_count: 8000, lifetime: 4.0}
@@ -26,6 +26,7 @@ emitter:
   rate: 300.0
   generation_step: 0
   clearance: 0.5
+floor: {height: 0.0, restitution: 0.0, friction: 1.0}
 boundaries:
   - {type: basin, center: [0.0, 0.0, 0.0], radius: 0.4, height: 0.25}
   - {type: nozzle, position: [0.0, 0.0, 0.3], radius: 0.03, height: 0.3}

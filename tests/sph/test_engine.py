@@ -106,7 +106,7 @@ def test_settings_gathered_from_components():
     keys = set(sim.settings().keys())
     assert {"emitter.rate", "emitter.speeds", "particles.max_count", "fluid.stiffness", "fluid.viscosity",
             "gravity"} <= keys
-    assert "floor.height" not in keys
+    assert "artificial_viscosity.alpha" not in keys and "fluid.clamp_negative_pressure" in keys
     jet = Simulation(Scene.load("jet"))
     assert "fluid.stiffness" not in jet.settings() and "floor.height" in jet.settings()
 
