@@ -129,9 +129,7 @@ class Simulation:
                              f"than max_count {v['particles.max_count']}", f">= {initial.shape[0]}")
         self.pool = ParticleState(capacity)
         self.particle_mass = v["fluid.rest_density"] / self._lattice_sum
-        masses = self.particle_mass * self._hydrostatic_ratio(depth)
-        for p, m in zip(initial, masses):
-            self.pool.append(p, (0.0, 0.0, 0.0), m, BLOCK)
+        self.pool.append_block(initial, self.particle_mass * self._hydrostatic_ratio(depth), BLOCK)
         self.initial_count = initial.shape[0]
 
         self.grid = None

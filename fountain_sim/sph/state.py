@@ -149,8 +149,7 @@ class ParticleState:
 
     def remove_rows(self, rows_desc: np.ndarray) -> None:
         """Retire the given rows (strictly descending); their ids join the free list."""
-        for r in rows_desc:
-            self.free_ids.append(int(self.arrays["id"][r]))
+        self.free_ids.extend(self.arrays["id"][rows_desc].tolist())
         moves, n = _removal_moves(rows_desc, self.n, self._move_src, self._move_dst)
         if moves:
             for a in self.arrays.values():
@@ -183,6 +182,22 @@ class ParticleState:
                 a[name][i] = 0
         self.n = i + 1
         return i
+
+    def append_block(self, positions: np.ndarray, masses: np.ndarray, kind: int) -> None:
+        """Add particles at rest in bulk (initial fluid), with new ids."""
+        k = positions.shape[0]
+        i, j = self.n, self.n + k
+        if j > self.capacity:
+            raise IndexError("particle pool full")
+        for name, a in self.arrays.items():
+            a[i:j] = 0
+        a = self.arrays
+        a["position"][i:j] = positions
+        a["mass"][i:j] = masses
+        a["id"][i:j] = np.arange(self.next_id, self.next_id + k)
+        a["kind"][i:j] = kind
+        self.next_id += k
+        self.n = j
 
     def _new_id(self) -> int:
         pid = self.next_id
