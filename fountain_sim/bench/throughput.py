@@ -10,7 +10,6 @@ shared and timings are noisy.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 STAGES = ("grid", "density", "forces", "pressure", "integration", "boundary", "emission")
@@ -45,7 +44,7 @@ def measure(name: str, count: int, steps: int) -> dict:
     for _ in range(steps):
         particle_steps += sim.pool.n
         sim.step()
-        for k, v in sim.stats()["stage_s"].items():
+        for k, v in sim.stage_s.items():
             stage[k] = stage.get(k, 0.0) + v
     wall = time.perf_counter() - t0
     s = sim.stats()
@@ -69,7 +68,7 @@ def target(seconds: float) -> dict:
         particle_steps += sim.pool.n
         sim.step()
         steps += 1
-        for k, v in sim.stats()["stage_s"].items():
+        for k, v in sim.stage_s.items():
             stage[k] = stage.get(k, 0.0) + v
     wall = time.perf_counter() - t0
     s = sim.stats()

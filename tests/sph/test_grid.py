@@ -1,8 +1,9 @@
 """Uniform-grid neighbour search against brute force, on the awkward cases too."""
 import numpy as np
-import pytest
 
-from fountain_sim.sph.grid import UniformGrid, neighbour_lists
+from fountain_sim.sph.boundary import BoundaryParticles
+from fountain_sim.sph.density import NeighbourLists
+from fountain_sim.sph.grid import UniformGrid
 
 
 def brute_force(points, radius):
@@ -13,13 +14,21 @@ def brute_force(points, radius):
 
 
 def grid_neighbours(points, lo, hi, radius):
-    grid = UniformGrid(lo, hi, radius, len(points))
-    order = grid.sort(points, len(points)).copy()
+    """Neighbours as the engine finds them: grid sort, then the density pass that fills the lists."""
+    n = len(points)
+    grid = UniformGrid(lo, hi, radius, n)
+    order = grid.sort(points, n).copy()
     sorted_pts = np.ascontiguousarray(points[order])
-    offsets, idx = neighbour_lists(grid, sorted_pts, len(points), radius)
+    no_walls = BoundaryParticles(np.zeros((0, 3)), lo, hi, radius, 1.0, 1000.0)
+    lists = NeighbourLists(n, 2.0)
+    lists.width = 4  # start narrow: the lists must widen themselves for the dense sets below
+    lists.wall_width = 4
+    lists.capacity = 0
+    lists.reserve(n)
+    lists.density(sorted_pts, np.ones(n), n, grid, no_walls, radius, 0, np.zeros(n))
     result = [set() for _ in points]
-    for k in range(len(points)):
-        result[order[k]] = set(order[idx[offsets[k]:offsets[k + 1]]])
+    for k in range(n):
+        result[order[k]] = set(order[lists.nbr[k, :lists.count[k]]])
     return result, grid, order
 
 
