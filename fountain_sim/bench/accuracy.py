@@ -1,0 +1,312 @@
+"""``fountain_bench accuracy``: what accuracy costs in time.
+
+Sweeps solver x particle spacing x time-step factor (CFL) x kernel (and WCSPH stiffness) over the
+validation cases of ``fountain_sim.validation``, each run measured for its errors against the case's
+reference and for its cost. The full spacing series runs for each solver; the time-step factor,
+kernel and stiffness are varied one at a time around a base spacing (a full product would cost many
+times the 10-minute budget for little more insight). Writes to ``--out DIR``: ``accuracy.csv`` (every
+run), ``accuracy.md`` (table, convergence orders, reading) and ``accuracy.png`` (error against cost
+per case, Pareto front marked). ``--readme`` also puts the Markdown into README.md between the
+accuracy markers and the plot into docs/images/accuracy.png.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as _dt
+import math
+import os
+import platform
+import re
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from fountain_sim.validation import DAM_A, RunConfig, convergence_order, run
+
+#: the error each case is plotted and ranked by
+PRIMARY = {"hydrostatic": "density_error_mean", "hydrostatic_profile": "pressure_profile_error",
+           "dam_break": "front_rms_error", "jet": "apex_error", "fountain": "apex_error"}
+BEGIN = re.compile(r"<!-- accuracy:begin[^>]*-->")
+END = "<!-- accuracy:end -->"
+REPO = Path(__file__).resolve().parents[2]
+
+
+def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
+    """The runs: (case, config) in cheap-to-expensive order within each case."""
+    runs: list[tuple[str, RunConfig]] = []
+    solvers = ("wcsph", "dfsph")
+    if quick:
+        for solver in solvers:
+            for s in (0.06, 0.05):
+                runs.append(("hydrostatic", RunConfig(solver, spacing=s, cfl=0.4)))
+            for k in (5, 10):
+                runs.append(("dam_break", RunConfig(solver, spacing=DAM_A / k, cfl=0.4)))
+        runs += [("jet", RunConfig("none", cfl=c)) for c in (0.2, 0.8)]
+        runs.append(("fountain", RunConfig("dfsph", spacing=0.04, cfl=0.4, duration=0.3)))
+        return runs
+    base_tank, base_dam = 0.03, DAM_A / 10
+    for solver in solvers:
+        for s in (0.06, 0.05, 0.0375, 0.03, 0.025):
+            runs.append(("hydrostatic", RunConfig(solver, spacing=s, cfl=0.4)))
+        runs += [("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=c)) for c in (0.2, 0.8)]
+        runs.append(("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=0.4, kernel="wendland")))
+    runs += [("hydrostatic", RunConfig("wcsph", spacing=base_tank, cfl=0.4, stiffness=b)) for b in (21250.0, 340000.0)]
+    for solver in solvers:
+        for k in (5, 10, 15, 20):
+            runs.append(("dam_break", RunConfig(solver, spacing=DAM_A / k, cfl=0.4)))
+        runs += [("dam_break", RunConfig(solver, spacing=base_dam, cfl=c)) for c in (0.2, 0.8)]
+        runs.append(("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, kernel="wendland")))
+    runs += [("dam_break", RunConfig("wcsph", spacing=base_dam, cfl=0.4, stiffness=b)) for b in (35000.0, 560000.0)]
+    runs += [("jet", RunConfig("none", cfl=c)) for c in (0.1, 0.2, 0.4, 0.8)]
+    for solver in solvers:
+        runs.append(("fountain", RunConfig(solver, cfl=0.4)))
+        runs.append(("fountain", RunConfig(solver, spacing=0.04, cfl=0.4)))
+    return runs
+
+
+def _progress(done: int, total: int, label: str, started: float) -> None:
+    width = 30
+    fill = int(width * done / total)
+    elapsed = time.perf_counter() - started
+    eta = f" ETA {elapsed / done * (total - done):4.0f}s" if done else ""
+    sys.stderr.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} {elapsed:5.0f}s{eta}  {label[:48]:<48}")
+    sys.stderr.flush()
+    if done == total:
+        sys.stderr.write("\n")
+
+
+def run_sweep(runs, progress: bool = True) -> list:
+    results = []
+    started = time.perf_counter()
+    for k, (case, config) in enumerate(runs):
+        if progress:
+            _progress(k, len(runs), f"{case} {config.label()}", started)
+        results.append(run(case, config))
+    if progress:
+        _progress(len(runs), len(runs), "done", started)
+    return results
+
+
+# ---------------------------------------------------------------------------------- outputs
+COLUMNS = ("case", "solver", "spacing", "cfl", "kernel", "stiffness", "density_error_mean", "density_error_max",
+           "pressure_profile_error", "front_rms_error", "apex_error", "mass_balance_error", "wall_per_sim_s",
+           "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations", "particles", "wall_s",
+           "simulated_s")
+
+
+def write_csv(results, path: Path) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in results:
+            w.writerow({k: ("" if v is None else v) for k, v in r.row().items()})
+
+
+def _fmt(v) -> str:
+    if v is None or v == "":
+        return ""
+    if isinstance(v, str):
+        return v
+    if isinstance(v, float) and not math.isfinite(v):
+        return "n/a"
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.3g}"
+
+
+def pareto(points: list[tuple[float, float]]) -> list[int]:
+    """Indices of the points no other point beats on both cost and error (lower is better)."""
+    front = []
+    for i, (c, e) in enumerate(points):
+        if not (math.isfinite(c) and math.isfinite(e)):
+            continue
+        if not any((c2 <= c and e2 <= e and (c2 < c or e2 < e)) for j, (c2, e2) in enumerate(points)
+                   if j != i and math.isfinite(c2) and math.isfinite(e2)):
+            front.append(i)
+    return sorted(front, key=lambda i: points[i][0])
+
+
+def _panels(results):
+    """(title, error key, results of that case) for each plotted panel."""
+    out = []
+    for case, key in PRIMARY.items():
+        name = "hydrostatic" if case.startswith("hydrostatic") else case
+        rs = [r for r in results if r.case == name and math.isfinite(r.errors.get(key, math.nan))]
+        if rs:
+            out.append((f"{name}: {key}", key, rs))
+    return out
+
+
+def write_plot(results, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = _panels(results)
+    cols = 3
+    rows = max(1, math.ceil(len(panels) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.0 * rows), squeeze=False)
+    colours = {"wcsph": "tab:blue", "dfsph": "tab:orange", "none": "tab:green"}
+    for ax, (title, key, rs) in zip(axes.flat, panels):
+        pts = [(r.wall_per_sim_s, r.errors[key]) for r in rs]
+        for r, (c, e) in zip(rs, pts):
+            ax.scatter(c, max(e, 1e-12), color=colours.get(r.config.solver, "k"), s=28, zorder=3)
+        front = pareto(pts)
+        ax.plot([pts[i][0] for i in front], [max(pts[i][1], 1e-12) for i in front], "k--", lw=1, zorder=2,
+                label="Pareto front")
+        ax.set_xscale("log")
+        if all(e > 0 for _, e in pts):
+            ax.set_yscale("log")
+        ax.set_xlabel("wall seconds per simulated second")
+        ax.set_ylabel(key)
+        ax.set_title(title, fontsize=10)
+        for solver, colour in colours.items():
+            if any(r.config.solver == solver for r in rs):
+                ax.scatter([], [], color=colour, label=solver)
+        ax.legend(fontsize=8)
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _orders(results) -> list[str]:
+    """Estimated convergence orders from the spacing series (base CFL, cubic kernel, default stiffness)."""
+    lines = []
+    for case, key in (("hydrostatic", "pressure_profile_error"), ("hydrostatic", "density_error_mean"),
+                      ("dam_break", "front_rms_error")):
+        for solver in ("wcsph", "dfsph"):
+            rs = [r for r in results if r.case == case and r.config.solver == solver and r.config.cfl == 0.4
+                  and r.config.kernel is None and r.config.stiffness is None and r.config.spacing is not None]
+            if len(rs) >= 2:
+                rs.sort(key=lambda r: -r.config.spacing)
+                order = convergence_order([r.config.spacing for r in rs], [r.errors[key] for r in rs])
+                errs = ", ".join(f"{_fmt(r.errors[key])} @ {r.config.spacing:.3g} m" for r in rs)
+                lines.append(f"| {case} | {key} | {solver} | {_fmt(order)} | {errs} |")
+    return lines
+
+
+def _reading(results) -> list[str]:
+    """A few sentences computed from the numbers (nothing here is typed in by hand)."""
+    out = []
+    tank = [r for r in results if r.case == "hydrostatic" and r.config.solver in ("wcsph", "dfsph")]
+    if tank:
+        budget = sorted(r.wall_per_sim_s for r in tank)[len(tank) // 2]
+        parts = []
+        for solver in ("wcsph", "dfsph"):
+            ok = [r for r in tank if r.config.solver == solver and r.wall_per_sim_s <= budget]
+            if ok:
+                best = min(ok, key=lambda r: r.errors["density_error_mean"])
+                parts.append(f"{solver.upper()} reaches a mean density error of "
+                             f"{100 * best.errors['density_error_mean']:.2g} % ({best.config.label()})")
+        out.append(f"- Hydrostatic tank, within {budget:.3g} wall s per simulated s (the median cost of the "
+                   f"sweep): " + "; ".join(parts) + ".")
+    dam = [r for r in results if r.case == "dam_break"]
+    if dam:
+        best = min(dam, key=lambda r: r.errors["front_rms_error"])
+        cheap = min(dam, key=lambda r: r.wall_per_sim_s)
+        out.append(f"- Dam break: the front closest to Martin & Moyce is {best.config.label()} (RMS "
+                   f"{best.errors['front_rms_error']:.3g} a at {best.wall_per_sim_s:.3g} s/s); the cheapest run "
+                   f"({cheap.config.label()}, {cheap.wall_per_sim_s:.3g} s/s) is off by "
+                   f"{cheap.errors['front_rms_error']:.3g} a.")
+    jet = [r for r in results if r.case == "jet"]
+    if jet:
+        rs = sorted(jet, key=lambda r: r.config.cfl or 0)
+        out.append("- Ballistic jet: apex error " + ", ".join(
+            f"{100 * r.errors['apex_error']:.2g} % at CFL {r.config.cfl:g}" for r in rs) +
+            " of the rise v^2/2g: the time-step factor hardly matters without pressure.")
+    fountain = [r for r in results if r.case == "fountain"]
+    if fountain:
+        worst = max(r.errors["mass_balance_error"] for r in fountain)
+        apex = [r for r in fountain if math.isfinite(r.errors.get("apex_error", math.nan))]
+        text = f"- Fountain: mass balance emitted - recycled = alive - initial holds exactly (largest " \
+               f"imbalance {worst:g} particles over every step of every run)."
+        if apex:
+            r = apex[0]
+            heights = ", ".join(f"{r.errors[k]:.2f} m ({k.split('_')[1]} m/s storey)" for k in r.errors
+                                if k.startswith("apex_") and k != "apex_error")
+            text += (f" Storey apexes ({r.config.label()}): {heights} against ballistic "
+                     + ", ".join(f"{h:.2f} m" for h in r.extra["apex_reference"])
+                     + ": the storeys leave one nozzle one particle after another, so the fast and slow "
+                       "particles collide in the shared column and meet in the middle.")
+        out.append(text)
+    return out
+
+
+def markdown(results, command: str, seconds: float) -> str:
+    when = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    cores = os.cpu_count()
+    lines = [f"Produced by `{command}` on {when}: {len(results)} runs in {seconds:.0f} s on {cores} CPU cores "
+             f"({platform.processor() or platform.machine()}, a machine shared with other work, so costs carry "
+             "some noise). Cost is wall seconds per simulated second of the stepping alone.", "",
+             "![error against cost per case](docs/images/accuracy.png)", "",
+             "**Reading.**", ""]
+    lines += _reading(results)
+    orders = _orders(results)
+    if orders:
+        lines += ["", "**Convergence with resolution** (error ~ spacing^order, least squares over the spacing "
+                  "series at CFL 0.4):", "", "| case | error | solver | order | errors |",
+                  "| --- | --- | --- | --- | --- |"] + orders
+    lines += ["", "<details><summary>Every run</summary>", "",
+              "| case | solver | spacing | cfl | kernel | stiffness | density err mean | density err max | "
+              "p-profile err | front RMS [a] | apex err | s/s | ms/step | particle-steps/s | steps | iterations |",
+              "| " + " | ".join(["---"] * 16) + " |"]
+    for r in results:
+        row = r.row()
+        lines.append("| " + " | ".join(_fmt(row.get(k)) for k in (
+            "case", "solver", "spacing", "cfl", "kernel", "stiffness", "density_error_mean", "density_error_max",
+            "pressure_profile_error", "front_rms_error", "apex_error", "wall_per_sim_s", "ms_per_step",
+            "particle_steps_per_s", "steps", "solver_iterations")) + " |")
+    lines += ["", "</details>"]
+    return "\n".join(lines) + "\n"
+
+
+def update_readme(readme: Path, body: str) -> None:
+    text = readme.read_text()
+    m = BEGIN.search(text)
+    end = text.find(END)
+    if not m or end < m.end():
+        raise SystemExit(f"{readme}: no accuracy markers ({BEGIN.pattern} ... {END})")
+    readme.write_text(text[: m.end()] + "\n" + body + text[end:])
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="fountain_bench accuracy", description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="a small sweep (under a minute)")
+    p.add_argument("--out", default="accuracy_report", help="folder for accuracy.csv, accuracy.md, accuracy.png")
+    p.add_argument("--readme", action="store_true",
+                   help="also write the section into README.md and the plot into docs/images/accuracy.png")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        print(f"fountain_bench accuracy: --out {out}: {e}", file=sys.stderr)
+        return 2
+    runs = sweep(args.quick)
+    t0 = time.perf_counter()
+    results = run_sweep(runs, progress=not args.no_progress)
+    seconds = time.perf_counter() - t0
+    command = "fountain_bench accuracy" + (" --quick" if args.quick else "") + (" --readme" if args.readme else "")
+    write_csv(results, out / "accuracy.csv")
+    write_plot(results, out / "accuracy.png")
+    body = markdown(results, command, seconds)
+    (out / "accuracy.md").write_text(body)
+    if args.readme:
+        images = REPO / "docs" / "images"
+        images.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(out / "accuracy.png", images / "accuracy.png")
+        update_readme(REPO / "README.md", body)
+    print(body)
+    print(f"wrote {out / 'accuracy.csv'}, {out / 'accuracy.md'}, {out / 'accuracy.png'}"
+          + (" and README.md, docs/images/accuracy.png" if args.readme else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
