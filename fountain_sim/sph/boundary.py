@@ -142,9 +142,10 @@ def sample_geometry(lattice: Lattice, items: list[dict], layers: int) -> np.ndar
 class BoundaryParticles:
     """Static wall samples sorted on a grid identical to the fluid grid; ``psi`` [kg] per particle."""
 
-    def __init__(self, positions: np.ndarray, lo, hi, support: float, rest_volume: float, rest_density: float):
+    def __init__(self, positions: np.ndarray, lo, hi, support: float, rest_volume: float, rest_density: float,
+                 reach: int = 1):
         n = positions.shape[0]
-        self.grid = UniformGrid(lo, hi, support, max(n, 1))
+        self.grid = UniformGrid(lo, hi, support / reach, max(n, 1), reach)
         pos = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
         if n:
             pos = pos[self.grid.sort(pos, n)]

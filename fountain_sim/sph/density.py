@@ -14,12 +14,12 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .grid import row_span
+from .grid import row_span, slab_gap
 from .kernels import kernel_w
 
 
 @njit(cache=True, parallel=True)
-def _density_and_lists(pos, mass, n, cell, cell_start, dims, h, kind, bpos, bpsi, bstart,
+def _density_and_lists(pos, mass, n, cell, cell_start, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bstart,
                        nbr, nbr_count, wnbr, wnbr_count, out):
     """Fill density out[:n] and the lists. Counts are the true neighbour counts; where one exceeds the
     list width only the first ``width`` were stored, and the caller widens the lists and calls again."""
@@ -35,15 +35,19 @@ def _density_and_lists(pos, mass, n, cell, cell_start, dims, h, kind, bpos, bpsi
         rho = 0.0
         k = 0
         kw = 0
-        for dz in range(-1, 2):
+        for dz in range(-reach, reach + 1):
             z = cz + dz
             if z < 0 or z >= dims[2]:
                 continue
-            for dy in range(-1, 2):
+            gz = slab_gap(zi, z, lo[2], cell_size, dims[2])
+            for dy in range(-reach, reach + 1):
                 y = cy + dy
                 if y < 0 or y >= dims[1]:
                     continue
-                s, e = row_span(cell_start, dims, cx, y, z)
+                gy = slab_gap(yi, y, lo[1], cell_size, dims[1])
+                if gy * gy + gz * gz >= h * h:
+                    continue  # the whole row is out of reach
+                s, e = row_span(cell_start, dims, cx, y, z, reach)
                 for j in range(s, e):
                     d0 = xi - pos[j, 0]
                     d1 = yi - pos[j, 1]
@@ -56,7 +60,7 @@ def _density_and_lists(pos, mass, n, cell, cell_start, dims, h, kind, bpos, bpsi
                                 nbr[i, k] = j
                             k += 1
                 if has_walls:
-                    s, e = row_span(bstart, dims, cx, y, z)
+                    s, e = row_span(bstart, dims, cx, y, z, reach)
                     for j in range(s, e):
                         d0 = xi - bpos[j, 0]
                         d1 = yi - bpos[j, 1]
@@ -99,9 +103,9 @@ class NeighbourLists:
         neighbours than fit."""
         self.reserve(n)
         while True:
-            _density_and_lists(pos, mass, n, grid.cell, grid.cell_start, grid.dims, h, kind, walls.position,
-                               walls.psi, walls.grid.cell_start, self.nbr, self.count, self.wall_nbr,
-                               self.wall_count, out)
+            _density_and_lists(pos, mass, n, grid.cell, grid.cell_start, grid.dims, grid.lo, grid.cell_size,
+                               grid.reach, h, kind, walls.position, walls.psi, walls.grid.cell_start, self.nbr,
+                               self.count, self.wall_nbr, self.wall_count, out)
             worst = int(self.count[:n].max()) if n else 0
             wworst = int(self.wall_count[:n].max()) if n else 0
             if worst <= self.width and wworst <= self.wall_width:

@@ -1,9 +1,11 @@
 """Uniform-grid neighbour search (Ihmsen et al. 2014, sec. 4.1; Green 2010 "Particle Simulation using CUDA").
 
-Cells are one support radius wide, so every neighbour of a particle lies in the 3 x 3 x 3 block of
-cells around it. Particles are counting-sorted by cell (stable, O(N + cells)), and the caller
-reorders its particle arrays into that order, so a neighbour loop streams through memory: the
-three cells of one (y, z) row are contiguous and are read as one span.
+Cells are one support radius wide divided by ``reach`` (1 or 2), so every neighbour of a particle
+lies within ``reach`` cells of its own on each axis. Particles are counting-sorted by cell (stable,
+O(N + cells)), and the caller reorders its particle arrays into that order, so a neighbour loop
+streams through memory: the cells of one (y, z) row are contiguous and are read as one span. With
+half-width cells (reach 2) and rows skipped when their slab lies farther than the support, a
+particle examines about 45 % fewer candidates than with the 27 full cells.
 
 Particles outside the grid are put in the nearest border cell. Clamping a cell coordinate is
 monotone and never increases the difference of two coordinates, so two particles closer than one
@@ -30,12 +32,29 @@ def cell_of_point(x, y, z, lo, inv_cell, dims):
 
 
 @njit(cache=True, inline="always")
-def row_span(cell_start, dims, cx, cy, cz):
-    """Index range [start, end) of the sorted particles in cells (cx-1..cx+1, cy, cz)."""
-    x0 = max(cx - 1, 0)
-    x1 = min(cx + 1, dims[0] - 1)
+def row_span(cell_start, dims, cx, cy, cz, reach):
+    """Index range [start, end) of the sorted particles in cells (cx-reach..cx+reach, cy, cz)."""
+    x0 = max(cx - reach, 0)
+    x1 = min(cx + reach, dims[0] - 1)
     base = dims[0] * (cy + dims[1] * cz)
     return cell_start[base + x0], cell_start[base + x1 + 1]
+
+
+@njit(cache=True, inline="always")
+def slab_gap(coord, c, lo, cell, count):
+    """Distance from ``coord`` to the slab of cell index c along one axis (0 inside). Border slabs
+    extend to infinity outward, since particles outside the grid are binned there."""
+    below = lo + c * cell
+    above = below + cell
+    if c == 0:
+        below = -np.inf
+    if c == count - 1:
+        above = np.inf
+    if coord < below:
+        return below - coord
+    if coord > above:
+        return coord - above
+    return 0.0
 
 
 @njit(cache=True, parallel=True)
@@ -63,22 +82,36 @@ def _counting_sort(cell, n, cell_start, cursor, order, sorted_cell):
         cursor[c] = k + 1
 
 
+def choose_reach(lo, hi, support: float, particles: int) -> int:
+    """2 (half-width cells: fewer candidates) when that grid has at most 8 cells per particle, else 1.
+
+    Sorting costs O(cells) per step (prefix sum over every cell): in a mostly empty domain (a long
+    dam-break tank, a tall fountain) the 8x more cells of half-width cells cost more than the ~20 %
+    of the density pass they save (measured at 32k particles: 5.7 ms more sorting for 2.5 ms less
+    density).
+    """
+    cells = np.prod(np.ceil((np.asarray(hi, float) - np.asarray(lo, float)) / (0.5 * support)))
+    return 2 if cells <= 8 * max(particles, 1) else 1
+
+
 class UniformGrid:
-    """Cell bookkeeping for up to ``capacity`` points in the box [lo, hi] with cells of ``cell_size`` [m].
+    """Cell bookkeeping for up to ``capacity`` points in the box [lo, hi] with cells of ``cell_size`` [m]
+    (the search radius divided by ``reach``).
 
     After ``sort(pos, n)``: ``order`` maps sorted slot -> original index, ``cell`` holds the cell of
     each sorted slot, and ``cell_start[c]:cell_start[c+1]`` is cell c's span in the sorted arrays.
     """
 
-    def __init__(self, lo, hi, cell_size: float, capacity: int):
+    def __init__(self, lo, hi, cell_size: float, capacity: int, reach: int = 1):
         self.lo = np.asarray(lo, dtype=np.float64)
         self.hi = np.asarray(hi, dtype=np.float64)
+        self.reach = int(reach)
         self.cell_size = float(cell_size)
         self.inv_cell = 1.0 / self.cell_size
         self.dims = np.maximum(1, np.ceil((self.hi - self.lo) * self.inv_cell)).astype(np.int64)
         ncell = int(np.prod(self.dims))
-        self.cell_start = np.zeros(ncell + 1, dtype=np.int64)
-        self._cursor = np.zeros(ncell, dtype=np.int64)
+        self.cell_start = np.zeros(ncell + 1, dtype=np.int32)
+        self._cursor = np.zeros(ncell, dtype=np.int32)
         self._unsorted_cell = np.zeros(0, dtype=np.int64)
         self.order = np.zeros(0, dtype=np.int64)
         self.cell = np.zeros(0, dtype=np.int64)

@@ -22,7 +22,7 @@ from .boundary import (BoundaryParticles, Lattice, basin_fluid, box_fluid, clamp
 from .density import NeighbourLists
 from .effects import EFFECTS
 from .emitters import FountainEmitter
-from .grid import UniformGrid
+from .grid import UniformGrid, choose_reach
 from .kernels import KERNELS, lattice_density_sum
 from .scene import Scene, SceneError
 from .solvers import SOLVERS
@@ -30,7 +30,6 @@ from .state import BLOCK, ParticleState
 
 #: the force criterion dt <= FORCE_FACTOR sqrt(spacing / max |a|) (Monaghan 1992, sec. 10.3)
 FORCE_FACTOR = 0.25
-WALL_VOLUME_FACTOR = 1.0
 
 
 @njit(cache=True, parallel=True)
@@ -138,11 +137,12 @@ class Simulation:
         self.wall_collisions = 0
         self._planes, self._cylinders = wall_surfaces(scene.boundaries)
         if self.uses_grid:
-            self.grid = UniformGrid(self.lo, self.hi, self.support, capacity)
+            reach = choose_reach(self.lo, self.hi, self.support, self.initial_count)
+            self.grid = UniformGrid(self.lo, self.hi, self.support / reach, capacity, reach)
             self.neighbours = NeighbourLists(capacity, v["fluid.support_factor"])
             samples = sample_geometry(self.lattice, scene.boundaries, wall_layers(v["fluid.support_factor"]))
-            self.walls = BoundaryParticles(samples, self.lo, self.hi, self.support, WALL_VOLUME_FACTOR / self._lattice_sum,
-                                           v["fluid.rest_density"])
+            self.walls = BoundaryParticles(samples, self.lo, self.hi, self.support, 1.0 / self._lattice_sum,
+                                           v["fluid.rest_density"], reach)
 
     def _hydrostatic_ratio(self, depth: np.ndarray) -> np.ndarray:
         """rho / rho0 of water at rest at ``depth`` [m]: 1 + |g| d / c^2 (linearised equation of state).

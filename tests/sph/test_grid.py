@@ -1,5 +1,6 @@
 """Uniform-grid neighbour search against brute force, on the awkward cases too."""
 import numpy as np
+import pytest
 
 from fountain_sim.sph.boundary import BoundaryParticles
 from fountain_sim.sph.density import NeighbourLists
@@ -13,13 +14,13 @@ def brute_force(points, radius):
     return [set(np.nonzero(row)[0]) for row in close]
 
 
-def grid_neighbours(points, lo, hi, radius):
+def grid_neighbours(points, lo, hi, radius, reach=1):
     """Neighbours as the engine finds them: grid sort, then the density pass that fills the lists."""
     n = len(points)
-    grid = UniformGrid(lo, hi, radius, n)
+    grid = UniformGrid(lo, hi, radius / reach, n, reach)
     order = grid.sort(points, n).copy()
     sorted_pts = np.ascontiguousarray(points[order])
-    no_walls = BoundaryParticles(np.zeros((0, 3)), lo, hi, radius, 1.0, 1000.0)
+    no_walls = BoundaryParticles(np.zeros((0, 3)), lo, hi, radius, 1.0, 1000.0, reach)
     lists = NeighbourLists(n, 2.0)
     lists.width = 4  # start narrow: the lists must widen themselves for the dense sets below
     lists.wall_width = 4
@@ -32,13 +33,15 @@ def grid_neighbours(points, lo, hi, radius):
     return result, grid, order
 
 
-def test_random_points_match_brute_force():
+@pytest.mark.parametrize("reach", [1, 2])
+def test_random_points_match_brute_force(reach):
     rng = np.random.default_rng(0)
     pts = rng.uniform(0.0, 1.0, (1500, 3))
-    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.07)[0] == brute_force(pts, 0.07)
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.07, reach)[0] == brute_force(pts, 0.07)
 
 
-def test_points_on_cell_faces_domain_edges_and_outside():
+@pytest.mark.parametrize("reach", [1, 2])
+def test_points_on_cell_faces_domain_edges_and_outside(reach):
     """Exact cell-face coordinates, the domain faces, and points far outside the grid are all found."""
     rng = np.random.default_rng(1)
     r = 0.1
@@ -46,7 +49,7 @@ def test_points_on_cell_faces_domain_edges_and_outside():
     jittered = faces + rng.choice([-1e-12, 0.0, 1e-12], faces.shape)
     outside = rng.uniform(-0.5, 1.5, (400, 3))                   # many outside [0, 1]^3
     pts = np.concatenate([faces, jittered, outside, rng.uniform(0, 1, (300, 3))])
-    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r)[0] == brute_force(pts, r)
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r, reach)[0] == brute_force(pts, r)
 
 
 def test_counting_sort_is_stable_and_cells_are_contiguous():
