@@ -20,6 +20,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from fountain_sim.ros import (CLOCK_TOPIC, FIRST_CLOUD_LOG, GEOMETRY_TOPIC, PARTICLE_MARKER_NS, PARTICLES_TOPIC,
                               STATS_TOPIC, pointcloud)
 from fountain_sim.ros.sim_node import NODE_SETTINGS
+from fountain_sim.sph import Scene
 
 ROOT = Path(__file__).resolve().parents[2]
 NODE = "/fountain_sim"
@@ -70,24 +71,30 @@ def test_topics_match_reliable_and_best_effort_readers_and_geometry_is_latched(s
     points = pointcloud.decode(cloud)
     assert len(points) == cloud.width > 1000  # the fountain's basin starts full of water
     xyz = pointcloud.xyz(points)
-    assert (xyz[:, 2] > -0.05).all() and (xyz[:, 2] < 3.0).all()
+    lo, hi = Scene.load("fountain").values["domain.min"], Scene.load("fountain").values["domain.max"]
+    assert ((xyz >= np.float32(lo)) & (xyz <= np.float32(hi))).all()  # inside the domain
     assert 900 < float(np.median(points["density"])) < 1100  # resting basin water, SI
     stamps = [t(c.header.stamp) for c in reliable]
     assert stamps == sorted(stamps) and stamps[-1] > stamps[0]
 
     s = stats[-1]
-    assert s.solver == "wcsph" and list(s.effects) == ["gravity", "viscosity"]
-    assert s.particles_capacity == 8000 and 0 < s.particles_alive <= 8000 and s.step > 0
+    scene = Scene.load("fountain")
+    capacity = scene.values["particles.max_count"]
+    assert s.solver == scene.solver and list(s.effects) == scene.effects
+    assert s.particles_capacity == capacity and 0 < s.particles_alive <= capacity and s.step > 0
     assert s.header.frame_id == "fountain" and len(s.stage_names) == len(s.stage_times) > 0
     assert s.real_time_factor > 0.0
 
     markers = {m.ns: m for m in geometry[0].markers if m.action == Marker.ADD}
     assert geometry[0].markers[0].action == Marker.DELETEALL
     assert {"domain", "basin", "nozzle", PARTICLE_MARKER_NS} <= set(markers)
-    assert markers["basin"].type == Marker.CYLINDER and markers["basin"].scale.x == pytest.approx(0.8)
-    assert markers["nozzle"].pose.position.z == pytest.approx(0.15)  # top at 0.3, 0.3 tall
+    basin = next(b for b in scene.boundaries if b["type"] == "basin")
+    nozzle = next(b for b in scene.boundaries if b["type"] == "nozzle")
+    assert markers["basin"].type == Marker.CYLINDER and markers["basin"].scale.x == pytest.approx(2 * basin["radius"])
+    assert markers["basin"].pose.position.z == pytest.approx(basin["center"][2] + basin["height"] / 2)
+    assert markers["nozzle"].pose.position.z == pytest.approx(nozzle["position"][2] - nozzle["height"] / 2)
     assert len(markers["domain"].points) == 24
-    assert markers[PARTICLE_MARKER_NS].scale.x == pytest.approx(0.025)  # diameter = spacing
+    assert markers[PARTICLE_MARKER_NS].scale.x == pytest.approx(scene.values["fluid.spacing"])  # the diameter
     assert t(clock[-1].clock) > 0.0
 
     assert ros.set_param(NODE, "frame_id", "world").successful  # clouds and geometry move with it
