@@ -40,15 +40,16 @@ def measure(name: str, count: int, steps: int) -> dict:
         sim.step()
     stage = dict.fromkeys(STAGES, 0.0)
     particle_steps = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         particle_steps += sim.pool.n
         sim.step()
         for k, v in sim.stage_s.items():
             stage[k] = stage.get(k, 0.0) + v
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     s = sim.stats()
-    return {"scene": name, "particles": s["alive"], "walls": s["boundary_particles"], "spacing": sim.spacing,
+    return {"cpu_s": cpu, "wall_s": wall, "scene": name, "particles": s["alive"], "walls": s["boundary_particles"],
+            "spacing": sim.spacing,
             "ms_per_step": 1e3 * wall / steps, "particle_steps_per_s": particle_steps / wall,
             "stage_ms": {k: 1e3 * v / steps for k, v in stage.items()}, "setup_s": setup_s, "dt": s["dt"]}
 
@@ -63,16 +64,16 @@ def target(seconds: float) -> dict:
     particle_steps = 0
     steps = 0
     stage = dict.fromkeys(STAGES, 0.0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     while sim.time < seconds:
         particle_steps += sim.pool.n
         sim.step()
         steps += 1
         for k, v in sim.stage_s.items():
             stage[k] = stage.get(k, 0.0) + v
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     s = sim.stats()
-    return {"particles": s["alive"], "walls": s["boundary_particles"], "steps": steps, "simulated_s": sim.time,
+    return {"cpu_s": cpu, "particles": s["alive"], "walls": s["boundary_particles"], "steps": steps, "simulated_s": sim.time,
             "wall_s": wall, "mean_dt": sim.time / steps, "particle_steps_per_s": particle_steps / wall,
             "ms_per_step": 1e3 * wall / steps, "stage_ms": {k: 1e3 * v / steps for k, v in stage.items()},
             "clamp_count": s["clamp_count"], "density_error_max": s["density_error_max"]}
@@ -81,7 +82,7 @@ def target(seconds: float) -> dict:
 def _row(r: dict) -> str:
     stages = " ".join(f"{k}={r['stage_ms'].get(k, 0.0):.2f}" for k in STAGES)
     return (f"{r['scene']:<10} {r['particles']:>8d} {r['walls']:>8d} {r['ms_per_step']:>9.2f} "
-            f"{r['particle_steps_per_s'] / 1e6:>8.3f}  {stages}")
+            f"{r['particle_steps_per_s'] / 1e6:>8.3f} {r['cpu_s'] / r['wall_s']:>5.2f}  {stages}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=0, help="numba threads (0: numba's default)")
     args = parser.parse_args(argv)
 
+    import fountain_sim.sph  # noqa: F401  (sets the OpenMP wait policy before numba starts its threads)
     import numba
 
     if args.threads:
@@ -106,10 +108,14 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['simulated_s']:.3f} s simulated (mean dt {1e3 * r['mean_dt']:.3f} ms), wall {r['wall_s']:.1f} s")
         print(f"  {r['ms_per_step']:.2f} ms/step, {r['particle_steps_per_s'] / 1e6:.3f} M fluid particle-steps/s "
               f"(target 1.2), clamp_count {r['clamp_count']}, density error max {r['density_error_max']:.4f}")
+        print(f"  CPU {r['cpu_s']:.1f} s over wall {r['wall_s']:.1f} s: {r['cpu_s'] / r['wall_s']:.2f} cores in use "
+              f"(other processes share the machine when this is below the thread count)")
         print("  per stage [ms/step]: " + " ".join(f"{k}={v:.2f}" for k, v in r["stage_ms"].items()))
         return 0
     sizes = [int(s) for s in args.sizes.split(",") if s]
-    print(f"{'scene':<10} {'fluid':>8} {'walls':>8} {'ms/step':>9} {'Mp-st/s':>8}  per stage [ms/step]")
+    print("cores: CPU seconds used per wall second (2 on an idle 2-core machine with 2 threads; less means\n"
+          "other processes took the cores and the wall-clock rates are pessimistic)")
+    print(f"{'scene':<10} {'fluid':>8} {'walls':>8} {'ms/step':>9} {'Mp-st/s':>8} {'cores':>5}  per stage [ms/step]")
     for name in [s for s in args.scenes.split(",") if s]:
         for count in sizes:
             print(_row(measure(name, count, args.steps)), flush=True)
