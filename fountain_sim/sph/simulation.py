@@ -148,9 +148,9 @@ class Simulation:
         """rho / rho0 of water at rest at ``depth`` [m]: 1 + |g| d / c^2 (linearised equation of state).
 
         Blocks start on the rest lattice; giving each particle the mass that makes its summation
-        density the hydrostatic one starts them in equilibrium. Starting at uniform rho0 instead, the
-        block falls by rho g d / (rho0 c^2) of its height and rings with a pressure wave as large as
-        rho g d itself, which viscosity damps only over many seconds.
+        density the hydrostatic one starts the pressure at rho g d instead of 0, so the block does
+        not first sag under its weight and ring with a pressure wave of that size. (What motion
+        remains at the start is the simple-cubic rest lattice relaxing into a denser packing.)
         """
         c = self.solver.sound_speed()
         g = abs(self.values["gravity"][2]) if "gravity" in self.values else 0.0
