@@ -20,8 +20,9 @@ def scaled_scene(name: str, count: int):
     from fountain_sim.sph import Scene, Simulation
 
     scene = Scene.load(name)
-    base = Simulation(scene)
-    n0 = max(base.stats()["alive"], 1)
+    n0 = Simulation(scene).stats()["alive"]
+    if n0 == 0:  # nothing to scale (a spray-only scene): measured as it is
+        return scene
     spacing = scene.values["fluid.spacing"] * (n0 / count) ** (1.0 / 3.0)
     overrides = {"fluid.spacing": spacing, "particles.max_count": int(count * 1.5) + 1000}
     if scene.has_emitter:  # keep the emitted share of the pool about what it is in the scene
