@@ -257,11 +257,12 @@ def default_duration(case: str) -> float:
 
 
 class _Meter:
-    """Steps a simulation, summing wall time, steps, particle-steps and solver iterations."""
+    """Steps a simulation, summing wall time, steps and particle-steps; solver iterations come from
+    ``stats()['calls']`` (one 'pressure' launch per WCSPH step, one per DFSPH iteration of each solve)."""
 
     def __init__(self, sim: Simulation):
         self.sim = sim
-        self.wall = self.steps = self.particle_steps = self.iterations = 0
+        self.wall = self.steps = self.particle_steps = 0
 
     def step(self) -> None:
         n = self.sim.pool.n
@@ -270,22 +271,21 @@ class _Meter:
         self.wall += time.perf_counter() - t0
         self.steps += 1
         self.particle_steps += n
-        solver = self.sim.solver
-        self.iterations += solver.iterations + getattr(solver, "divergence_iterations", 0)
 
     def until(self, t_end: float) -> None:
-        """Step until t_end exactly (the last step is shortened, as ``sim.advance`` does)."""
-        sim = self.sim
-        while t_end - sim.time > 1e-12 * max(1.0, t_end):
-            sim._dt_limit = t_end - sim.time
-            try:
-                self.step()
-            finally:
-                sim._dt_limit = math.inf
+        """Advance to t_end (``sim.advance`` shortens the last step); for cases without emission."""
+        n = self.sim.pool.n
+        t0 = time.perf_counter()
+        steps = self.sim.advance(t_end - self.sim.time)
+        self.wall += time.perf_counter() - t0
+        self.steps += steps
+        self.particle_steps += steps * n
 
     def result(self, case: str, config: RunConfig, errors: dict, **extra) -> Result:
+        calls = self.sim.stats()["calls"]
         return Result(case, config, errors, wall_s=self.wall, simulated_s=self.sim.time, steps=self.steps,
-                      particle_steps=self.particle_steps, solver_iterations=self.iterations,
+                      particle_steps=self.particle_steps,
+                      solver_iterations=int(calls.get("pressure", 0) + calls.get("divergence", 0)),
                       particles=self.sim.pool.n, extra=extra)
 
 

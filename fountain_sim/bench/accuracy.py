@@ -23,7 +23,9 @@ import sys
 import time
 from pathlib import Path
 
-from fountain_sim.validation import DAM_A, RunConfig, convergence_order, run
+import numpy as np
+
+from fountain_sim.validation import DAM_A, G, RunConfig, convergence_order, martin_moyce, run
 
 #: the error each case is plotted and ranked by
 PRIMARY = {"hydrostatic": "density_error_mean", "hydrostatic_profile": "pressure_profile_error",
@@ -77,7 +79,16 @@ def _progress(done: int, total: int, label: str, started: float) -> None:
         sys.stderr.write("\n")
 
 
+def warm_up(runs) -> None:
+    """Run each (case, solver) once for a few steps, untimed, so no run pays for loading or compiling
+    the numba kernels (they are cached on disk, but the first call in a process still loads them)."""
+    for case, solver in dict.fromkeys((case, config.solver) for case, config in runs):
+        spacing = None if case == "jet" else {"dam_break": DAM_A / 5}.get(case, 0.06)
+        run(case, RunConfig(solver, spacing=spacing, duration=0.005))
+
+
 def run_sweep(runs, progress: bool = True) -> list:
+    warm_up(runs)
     results = []
     started = time.perf_counter()
     for k, (case, config) in enumerate(runs):
@@ -154,8 +165,9 @@ def write_plot(results, path: Path) -> None:
         for r, (c, e) in zip(rs, pts):
             ax.scatter(c, max(e, 1e-12), color=colours.get(r.config.solver, "k"), s=28, zorder=3)
         front = pareto(pts)
-        ax.plot([pts[i][0] for i in front], [max(pts[i][1], 1e-12) for i in front], "k--", lw=1, zorder=2,
-                label="Pareto front")
+        ax.plot([pts[i][0] for i in front], [max(pts[i][1], 1e-12) for i in front], "k--", lw=1, zorder=2)
+        ax.scatter([pts[i][0] for i in front], [max(pts[i][1], 1e-12) for i in front], s=90, facecolors="none",
+                   edgecolors="k", zorder=4, label="Pareto front")
         ax.set_xscale("log")
         if all(e > 0 for _, e in pts):
             ax.set_yscale("log")
@@ -174,24 +186,48 @@ def write_plot(results, path: Path) -> None:
     plt.close(fig)
 
 
+def _series(results, case: str, solver: str) -> list:
+    """The spacing series of a case and solver (CFL 0.4, cubic kernel, default stiffness), coarse first."""
+    rs = [r for r in results if r.case == case and r.config.solver == solver and r.config.cfl == 0.4
+          and r.config.kernel is None and r.config.stiffness is None and r.config.spacing is not None]
+    return sorted(rs, key=lambda r: -r.config.spacing)
+
+
+def front_changes(series) -> list[tuple[float, float]]:
+    """(spacing, RMS change of Z(T) to the next finer run) on the Martin & Moyce instants: the
+    numerical error of the front by successive refinement, free of the model's own deviation."""
+    data = martin_moyce()
+    out = []
+    for a, b in zip(series, series[1:]):
+        fa, fb = (np.interp(data[:, 0], np.asarray(r.extra["times"]) * math.sqrt(2 * G / DAM_A),
+                            np.asarray(r.extra["fronts"]) / DAM_A, right=np.nan) for r in (a, b))
+        ok = np.isfinite(fa) & np.isfinite(fb)
+        out.append((a.config.spacing, float(np.sqrt(np.mean((fa[ok] - fb[ok]) ** 2)))))
+    return out
+
+
 def _orders(results) -> list[str]:
-    """Estimated convergence orders from the spacing series (base CFL, cubic kernel, default stiffness)."""
+    """Estimated convergence orders from the spacing series."""
     lines = []
     for case, key in (("hydrostatic", "pressure_profile_error"), ("hydrostatic", "density_error_mean"),
                       ("dam_break", "front_rms_error")):
         for solver in ("wcsph", "dfsph"):
-            rs = [r for r in results if r.case == case and r.config.solver == solver and r.config.cfl == 0.4
-                  and r.config.kernel is None and r.config.stiffness is None and r.config.spacing is not None]
+            rs = _series(results, case, solver)
             if len(rs) >= 2:
-                rs.sort(key=lambda r: -r.config.spacing)
                 order = convergence_order([r.config.spacing for r in rs], [r.errors[key] for r in rs])
                 errs = ", ".join(f"{_fmt(r.errors[key])} @ {r.config.spacing:.3g} m" for r in rs)
                 lines.append(f"| {case} | {key} | {solver} | {_fmt(order)} | {errs} |")
+    for solver in ("wcsph", "dfsph"):
+        changes = front_changes(_series(results, "dam_break", solver))
+        if len(changes) >= 2:
+            order = convergence_order([s for s, _ in changes], [c for _, c in changes])
+            errs = ", ".join(f"{_fmt(c)} @ {s:.3g} m" for s, c in changes)
+            lines.append(f"| dam_break | front change to the next finer run [a] | {solver} | {_fmt(order)} | {errs} |")
     return lines
 
 
 def _reading(results) -> list[str]:
-    """A few sentences computed from the numbers (nothing here is typed in by hand)."""
+    """A few sentences made from the numbers of this run."""
     out = []
     tank = [r for r in results if r.case == "hydrostatic" and r.config.solver in ("wcsph", "dfsph")]
     if tank:
@@ -205,6 +241,16 @@ def _reading(results) -> list[str]:
                              f"{100 * best.errors['density_error_mean']:.2g} % ({best.config.label()})")
         out.append(f"- Hydrostatic tank, within {budget:.3g} wall s per simulated s (the median cost of the "
                    f"sweep): " + "; ".join(parts) + ".")
+        parts = []
+        for solver in ("wcsph", "dfsph"):
+            ok = [r for r in tank if r.config.solver == solver and r.errors["density_error_mean"] <= 0.001]
+            if ok:
+                cheap = min(ok, key=lambda r: r.wall_per_sim_s)
+                parts.append(f"{solver.upper()} at {cheap.wall_per_sim_s:.3g} s/s ({cheap.config.label()}, "
+                             f"{100 * cheap.errors['density_error_mean']:.2g} %)")
+            else:
+                parts.append(f"no {solver.upper()} run")
+        out.append("- The cheapest run that keeps the tank's mean compression under 0.1 %: " + "; ".join(parts) + ".")
     dam = [r for r in results if r.case == "dam_break"]
     if dam:
         best = min(dam, key=lambda r: r.errors["front_rms_error"])
@@ -216,23 +262,21 @@ def _reading(results) -> list[str]:
     jet = [r for r in results if r.case == "jet"]
     if jet:
         rs = sorted(jet, key=lambda r: r.config.cfl or 0)
-        out.append("- Ballistic jet: apex error " + ", ".join(
-            f"{100 * r.errors['apex_error']:.2g} % at CFL {r.config.cfl:g}" for r in rs) +
-            " of the rise v^2/2g: the time-step factor hardly matters without pressure.")
+        out.append("- Ballistic jet (no pressure): apex error " + ", ".join(
+            f"{100 * r.errors['apex_error']:.2g} % at CFL {r.config.cfl:g} ({r.wall_per_sim_s:.2g} s/s)" for r in rs)
+            + " of the rise v^2/2g.")
     fountain = [r for r in results if r.case == "fountain"]
     if fountain:
         worst = max(r.errors["mass_balance_error"] for r in fountain)
-        apex = [r for r in fountain if math.isfinite(r.errors.get("apex_error", math.nan))]
-        text = f"- Fountain: mass balance emitted - recycled = alive - initial holds exactly (largest " \
-               f"imbalance {worst:g} particles over every step of every run)."
-        if apex:
-            r = apex[0]
-            heights = ", ".join(f"{r.errors[k]:.2f} m ({k.split('_')[1]} m/s storey)" for k in r.errors
-                                if k.startswith("apex_") and k != "apex_error")
-            text += (f" Storey apexes ({r.config.label()}): {heights} against ballistic "
-                     + ", ".join(f"{h:.2f} m" for h in r.extra["apex_reference"])
-                     + ": the storeys leave one nozzle one particle after another, so the fast and slow "
-                       "particles collide in the shared column and meet in the middle.")
+        text = f"- Fountain: initial + emitted - recycled = alive held with a largest imbalance of {worst:g} " \
+               f"particles over every step of {len(fountain)} runs."
+        for r in fountain:
+            if math.isfinite(r.errors.get("apex_error", math.nan)):
+                heights = ", ".join(f"{r.errors[k]:.2f} m" for k in r.errors if k.startswith("apex_")
+                                    and k != "apex_error")
+                refs = ", ".join(f"{h:.2f} m" for h in r.extra["apex_reference"])
+                text += f" Storey apexes ({r.config.label()}): median {heights} against ballistic {refs}."
+                break
         out.append(text)
     return out
 

@@ -31,6 +31,7 @@ def test_dfsph_holds_its_tolerance_where_wcsph_at_the_same_step_cannot():
     assert dfsph.errors["density_error_mean"] <= tolerance, dfsph.errors
     assert wcsph.errors["density_error_mean"] > 3 * tolerance, wcsph.errors
     assert dfsph.solver_iterations >= 2 * 2 * dfsph.steps  # both solves, at least two iterations each
+    assert wcsph.solver_iterations == wcsph.steps
 
 
 def test_dfsph_fills_stats_like_wcsph():

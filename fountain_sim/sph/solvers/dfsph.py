@@ -307,7 +307,7 @@ class DFSPH(PressureSolver):
                           lift, g[0], g[1], g[2], vel)
             _accumulate(self.ksum, self.k, n)
             iterations += 1
-        sim.count("divergence" if divergence else "pressure")
+            sim.count("divergence" if divergence else "pressure")  # stats()['calls']: iterations so far
         return iterations, error
 
     def step(self) -> float:
