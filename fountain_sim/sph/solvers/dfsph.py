@@ -58,6 +58,15 @@ WALL_MIRROR = 2.0
 RELAXATION = 0.5
 
 
+@njit(cache=True, inline="always")
+def _offset(xi, yi, zi, other, j, h, kind):
+    """x_i - x_j and the kernel gradient factor (grad W_ij = factor * (x_i - x_j))."""
+    d0 = xi - other[j, 0]
+    d1 = yi - other[j, 1]
+    d2 = zi - other[j, 2]
+    return d0, d1, d2, kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+
+
 @njit(cache=True, parallel=True)
 def dfsph_factors(pos, mass, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_count, rho0, out):
     """out_i = 1 / D_i [m^2] (0 for a particle without neighbours): the 2017 paper's alpha_i / rho_i."""
@@ -72,20 +81,16 @@ def dfsph_factors(pos, mass, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_
         wz = 0.0
         for k in range(nbr_count[i]):
             j = nbr[i, k]
-            d0 = xi - pos[j, 0]
-            d1 = yi - pos[j, 1]
-            d2 = zi - pos[j, 2]
-            f = mass[j] / rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            d0, d1, d2, gw = _offset(xi, yi, zi, pos, j, h, kind)
+            f = mass[j] / rho0 * gw
             gx += f * d0
             gy += f * d1
             gz += f * d2
             squares += f * f * (d0 * d0 + d1 * d1 + d2 * d2)
         for k in range(wnbr_count[i]):
             j = wnbr[i, k]
-            d0 = xi - bpos[j, 0]
-            d1 = yi - bpos[j, 1]
-            d2 = zi - bpos[j, 2]
-            f = bpsi[j] / rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            d0, d1, d2, gw = _offset(xi, yi, zi, bpos, j, h, kind)
+            f = bpsi[j] / rho0 * gw
             wx += f * d0
             wy += f * d1
             wz += f * d2
@@ -104,7 +109,7 @@ def dfsph_errors(pos, vel, mass, density, n, nbr, nbr_count, h, kind, bpos, bpsi
     divergence: e_i = D rho_i/Dt / rho0 [1/s] (0 target for a neighbour-deficient particle); else the
     predicted compression rho*_i / rho0 - 1 after moving dt with the current velocities. Clamping the
     total, not the change, lets an iteration take back pressure that a warm start or an earlier
-    iteration put in too much, as IISPH clamps its pressure (Ihmsen et al. 2014, sec. 3.3)."""
+    iteration put in too much, as IISPH clamps its pressure (Ihmsen et al. 2014)."""
     total = 0.0
     for i in prange(n):
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
@@ -112,17 +117,13 @@ def dfsph_errors(pos, vel, mass, density, n, nbr, nbr_count, h, kind, bpos, bpsi
         rate = 0.0
         for k in range(nbr_count[i]):
             j = nbr[i, k]
-            d0 = xi - pos[j, 0]
-            d1 = yi - pos[j, 1]
-            d2 = zi - pos[j, 2]
-            f = mass[j] / rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            d0, d1, d2, gw = _offset(xi, yi, zi, pos, j, h, kind)
+            f = mass[j] / rho0 * gw
             rate += f * ((vx - vel[j, 0]) * d0 + (vy - vel[j, 1]) * d1 + (vz - vel[j, 2]) * d2)
         for k in range(wnbr_count[i]):
             j = wnbr[i, k]
-            d0 = xi - bpos[j, 0]
-            d1 = yi - bpos[j, 1]
-            d2 = zi - bpos[j, 2]
-            f = bpsi[j] / rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            d0, d1, d2, gw = _offset(xi, yi, zi, bpos, j, h, kind)
+            f = bpsi[j] / rho0 * gw
             rate += f * (vx * d0 + vy * d1 + vz * d2)
         if divergence:
             e = rate
@@ -167,10 +168,8 @@ def dfsph_correct(pos, mass, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_
             both = ki + k[j]
             if both == 0.0:
                 continue
-            d0 = xi - pos[j, 0]
-            d1 = yi - pos[j, 1]
-            d2 = zi - pos[j, 2]
-            f = mass[j] / rho0 * both * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+            d0, d1, d2, gw = _offset(xi, yi, zi, pos, j, h, kind)
+            f = mass[j] / rho0 * both * gw
             ax += f * d0
             ay += f * d1
             az += f * d2
@@ -179,12 +178,10 @@ def dfsph_correct(pos, mass, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_
             new = old + ki
             for kk in range(wnbr_count[i]):
                 j = wnbr[i, kk]
-                d0 = xi - bpos[j, 0]
-                d1 = yi - bpos[j, 1]
-                d2 = zi - bpos[j, 2]
+                d0, d1, d2, gw = _offset(xi, yi, zi, bpos, j, h, kind)
                 up = -lift * (gx * d0 + gy * d1 + gz * d2)
                 both = _wall_stiffness(new, up) - _wall_stiffness(old, up)
-                f = bpsi[j] / rho0 * both * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+                f = bpsi[j] / rho0 * both * gw
                 ax += f * d0
                 ay += f * d1
                 az += f * d2
