@@ -415,7 +415,7 @@ def main(argv: list[str]) -> int:
     print(f"after the runs: {load_line()}")
     if args.readme:
         cmd = ("fountain_bench peers " + " ".join(argv)).strip()
-        update_readme("peers", [f"**Against SPlisHSPlasH 2.19** (`{cmd}`; its dam break at radius 0.015 m, "
+        update_readme(f"peers-t{args.threads}", [f"**Against SPlisHSPlasH 2.19** (`{cmd}`; its dam break at radius 0.015 m, "
                                 f"{seconds:g} s simulated, {args.threads} threads; {load_line()} at the end; "
                                 "the load column is the 1-minute load average as each run started):", ""]
                       + TABLE_HEAD + [table_row(r) for r in rows] + [""] + [f"- {n}" for n in notes])

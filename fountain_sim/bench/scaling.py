@@ -145,7 +145,9 @@ def main(argv: list[str]) -> int:
               f"{r['iterations']:>5.1f} {r['peak_rss_mb']:>8.0f}  {stages}")
     exponent = fit_exponent([r["fluid"] for r in rows], [r["ms_per_step"] for r in rows])
     biggest = max(rows, key=lambda r: r["fluid"])
-    print(f"fitted exponent: ms/step ~ N^{exponent:.3f} over {rows[0]['fluid']}..{biggest['fluid']} fluid particles")
+    with_walls = fit_exponent([r["fluid"] + r["boundary"] for r in rows], [r["ms_per_step"] for r in rows])
+    print(f"fitted exponent: ms/step ~ N^{exponent:.3f} over {rows[0]['fluid']}..{biggest['fluid']} fluid particles "
+          f"(~ (fluid + boundary)^{with_walls:.3f}: walls grow as N^(2/3) and cost in the density pass)")
     print(f"peak RSS at {biggest['fluid']} particles: {biggest['peak_rss_mb']:.0f} MiB "
           f"(resident after warm-up {biggest['rss_warm_mb']:.0f}, after the timed steps {biggest['rss_end_mb']:.0f})")
     mem = _child(["memory", str(warm_s), str(args.memory_seconds), str(args.threads)])
@@ -161,7 +163,8 @@ def main(argv: list[str]) -> int:
                  "| fluid particles | boundary particles | ms/step | µs/particle-step | peak RSS MiB |", "|---|---|---|---|---|"]
         lines += [f"| {r['fluid']} | {r['boundary']} | {r['ms_per_step']:.1f} | {1e3 * r['ms_per_step'] / r['fluid']:.2f} | "
                   f"{r['peak_rss_mb']:.0f} |" for r in rows]
-        lines += ["", f"- fitted exponent: ms/step ~ N^{exponent:.3f}",
+        lines += ["", f"- fitted exponent: ms/step ~ N^{exponent:.3f} in fluid particles "
+                  f"(~ (fluid + boundary)^{with_walls:.3f})",
                   f"- peak RSS at {biggest['fluid']} particles: {biggest['peak_rss_mb']:.0f} MiB", f"- {steady}"]
         update_readme("scaling", lines)
     return 0
