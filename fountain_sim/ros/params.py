@@ -28,12 +28,14 @@ ROS_TYPES = {
 _INT64 = (-(2 ** 63), 2 ** 63 - 1)
 
 
-def descriptor(setting: Setting) -> ParameterDescriptor:
-    """The ParameterDescriptor of ``setting``: type, description with unit, range, read-only."""
+def descriptor(setting: Setting, read_only_note: str = "read-only: set it with -p or a --params-file at start"
+               ) -> ParameterDescriptor:
+    """The ParameterDescriptor of ``setting``: type, description with unit (and ``read_only_note`` when
+    it is not live), range, read-only."""
     unit = f" [{setting.unit}]" if setting.unit else ""
     text = setting.description + unit
     if not setting.live:
-        text += "; fixed when the scene loads (set it in the scene or a --params-file)"
+        text += f"; {read_only_note}"
     d = ParameterDescriptor(name=setting.key, type=ROS_TYPES[setting.kind], description=text,
                             additional_constraints=setting.allowed(), read_only=not setting.live)
     if setting.kind == "float":

@@ -86,6 +86,8 @@ NODE_SETTINGS = SettingGroup([
 
 #: The simulation never owes more than this much wall time of stepping: beyond it, it falls behind.
 MAX_LAG_S = 0.1
+#: What the description of a reset-only (read-only) parameter adds.
+READ_ONLY_NOTE = "fixed when the scene loads (set it in the scene or a --params-file)"
 #: Shortest sleep between batches of steps [s]: fewer wake-ups when a step is much shorter than this.
 MIN_WAIT_S = 0.005
 #: An unchanged state (paused) is published again this often, for subscribers that joined since [s].
@@ -187,8 +189,8 @@ class SimNode(params.SettingParameters, Node):
         self._scene = scene
         self._engine = SettingGroup([])
         for s in NODE_SETTINGS:
-            self.declare_parameter(s.key, params.to_parameter(s, self._cfg[s.key]).value, params.descriptor(s),
-                                   ignore_override=True)
+            self.declare_parameter(s.key, params.to_parameter(s, self._cfg[s.key]).value,
+                                   params.descriptor(s, READ_ONLY_NOTE), ignore_override=True)
         self._sync_parameters(scene)
         self.add_on_set_parameters_callback(self._on_set)
 
@@ -261,10 +263,11 @@ class SimNode(params.SettingParameters, Node):
                 for s in group:
                     p = params.to_parameter(s, scene.values[s.key])
                     if not self.has_parameter(s.key):
-                        self.declare_parameter(s.key, p.value, params.descriptor(s), ignore_override=True)
+                        self.declare_parameter(s.key, p.value, params.descriptor(s, READ_ONLY_NOTE),
+                                               ignore_override=True)
                     elif self.get_parameter(s.key).value != p.value:
                         changed.append(p)
-                        descriptors[s.key] = params.descriptor(s)
+                        descriptors[s.key] = params.descriptor(s, READ_ONLY_NOTE)
                 if changed:
                     self._set_parameters_atomically_common(changed, descriptors)
             finally:
