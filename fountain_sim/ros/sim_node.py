@@ -511,10 +511,24 @@ class SimNode(params.SettingParameters, Node):
         self._thread.join(timeout=10.0)
 
 
+def usage() -> str:
+    lines = ["usage: fountain_sim [--ros-args [-p NAME:=VALUE] [--params-file FILE] [-r FROM:=TO] ...]", "",
+             "Runs a scene in real time and publishes it (see `pydoc fountain_sim.ros.sim_node`).",
+             "Node parameters (the scene's engine settings are parameters too: fountain_param list /fountain_sim):"]
+    for s in NODE_SETTINGS:
+        lines.append(f"  {s.key:<17} {s.description} (default {s.default!r}; {s.allowed()})")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console script ``fountain_sim [--ros-args ...]``. Exit 0 on a clean stop (Ctrl-C, SIGTERM),
     1 if the simulation failed, 2 for a bad scene or parameter."""
-    rclpy.init(args=sys.argv if argv is None else argv)
+    argv = sys.argv if argv is None else argv
+    own = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    if own:  # everything goes after --ros-args; only -h/--help is the node's own
+        print(usage(), file=sys.stdout if own[0] in ("-h", "--help") else sys.stderr)
+        return 0 if own[0] in ("-h", "--help") else 2
+    rclpy.init(args=argv)
     try:
         node = SimNode()
     except SettingError as e:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -261,3 +262,13 @@ def test_the_simulation_survives_its_viewer_dying(start_sim, spawn, ros, tmp_pat
     seen = t(clouds[-1].header.stamp)
     assert ros.spin_until(lambda: t(clouds[-1].header.stamp) > seen + 0.5, timeout=60), proc.log()
     assert ros.set_param(NODE, "emitter.rate", "200").successful and proc.alive()
+
+
+def test_help_lists_the_node_parameters_and_stray_arguments_are_refused():
+    exe = str(Path(sys.executable).parent / "fountain_sim")
+    shown = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0
+    for s in NODE_SETTINGS:
+        assert f"  {s.key} " in shown.stdout
+    stray = subprocess.run([exe, "--scene", "jet"], capture_output=True, text=True, timeout=60)
+    assert stray.returncode == 2 and stray.stderr.startswith("usage: fountain_sim [--ros-args")
