@@ -148,3 +148,18 @@ def test_reset_restores_scene_values_and_state():
     sim.reset()
     assert sim.time == 0.0 and sim.get("gravity") == [0.0, 0.0, -9.81]
     assert np.array_equal(sim.state.positions, first)
+
+
+def test_time_step_obeys_cfl_force_criterion_and_cap():
+    """dt <= dt_max, dt <= cfl spacing / (c + v_max) and dt <= 0.25 sqrt(spacing / a_max) at every step."""
+    sim = Simulation(Scene.load("dam_break"))
+    c = sim.solver.sound_speed()
+    for _ in range(50):
+        vmax = float(np.linalg.norm(sim.state.velocities, axis=1).max())
+        dt = sim.step()
+        amax = float(np.linalg.norm(sim.pool.arrays["acceleration"][: sim.pool.n], axis=1).max())
+        assert dt <= sim.get("time.dt_max")
+        assert dt <= sim.get("time.cfl") * sim.spacing / (c + vmax) * (1 + 1e-12)
+        assert dt <= 0.25 * math.sqrt(sim.spacing / amax) * (1 + 1e-12)
+    sim.set("time.dt_max", 1e-5)
+    assert sim.step() == pytest.approx(1e-5)
