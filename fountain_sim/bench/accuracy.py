@@ -255,10 +255,20 @@ def _reading(results) -> list[str]:
     if dam:
         best = min(dam, key=lambda r: r.errors["front_rms_error"])
         cheap = min(dam, key=lambda r: r.wall_per_sim_s)
-        out.append(f"- Dam break: the front closest to Martin & Moyce is {best.config.label()} (RMS "
-                   f"{best.errors['front_rms_error']:.3g} a at {best.wall_per_sim_s:.3g} s/s); the cheapest run "
-                   f"({cheap.config.label()}, {cheap.wall_per_sim_s:.3g} s/s) is off by "
-                   f"{cheap.errors['front_rms_error']:.3g} a.")
+        text = (f"- Dam break: the front closest to Martin & Moyce is {best.config.label()} (RMS "
+                f"{best.errors['front_rms_error']:.3g} a at {best.wall_per_sim_s:.3g} s/s); the cheapest run "
+                f"({cheap.config.label()}, {cheap.wall_per_sim_s:.3g} s/s) is off by "
+                f"{cheap.errors['front_rms_error']:.3g} a.")
+        for solver in ("wcsph", "dfsph"):
+            series = _series(results, "dam_break", solver)
+            changes = front_changes(series)
+            if len(changes) >= 2:
+                model = convergence_order([r.config.spacing for r in series],
+                                          [r.errors["front_rms_error"] for r in series])
+                numeric = convergence_order([c[0] for c in changes], [c[1] for c in changes])
+                text += (f" {solver.upper()}: the deviation from the experiment does not shrink with spacing "
+                         f"(order {model:.2g}), the change between refinements does (order {numeric:.2g}).")
+        out.append(text)
     jet = [r for r in results if r.case == "jet"]
     if jet:
         rs = sorted(jet, key=lambda r: r.config.cfl or 0)
@@ -288,7 +298,8 @@ def markdown(results, command: str, seconds: float) -> str:
              f"({platform.processor() or platform.machine()}, a machine shared with other work, so costs carry "
              "some noise). Cost is wall seconds per simulated second of the stepping alone.", "",
              "![error against cost per case](docs/images/accuracy.png)", "",
-             "**Reading.**", ""]
+             "**Reading** (how each error is measured, and why the dam-break front does not converge to the "
+             "experiment: [docs/accuracy.md](docs/accuracy.md)).", ""]
     lines += _reading(results)
     orders = _orders(results)
     if orders:
