@@ -1,8 +1,13 @@
 """Shared helpers for the ROS tests: a real rclpy node in the test process (``ros``) that subscribes,
-calls services and sets parameters the way ``ros2 param set`` does, on the session's DDS domain."""
+calls services and sets parameters the way ``ros2 param set`` does, on the session's DDS domain;
+and for the bridge tests: ``start_bridge``, ``start_publisher`` (a synthetic fountain, no engine),
+``rerun_env`` (Rerun with analytics off) and ``free_port``."""
 from __future__ import annotations
 
+import os
+import sys
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 import pytest
@@ -82,3 +87,50 @@ def ros():
     client = RosClient()
     yield client
     client.close()
+
+
+# ---------------------------------------------------------------------------------------------- bridge
+def free_port() -> int:
+    """A TCP port nothing listens on now, on 127.0.0.1."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def rerun_env(tmp_path_factory) -> dict[str, str]:
+    """Environment for processes that run Rerun: a config home of their own with Rerun's usage
+    analytics off, so no test ever sends anything off this machine (whatever the user configured)."""
+    import shutil
+    import subprocess
+
+    home = tmp_path_factory.mktemp("rerun_config")
+    env = {"XDG_CONFIG_HOME": str(home / "config"), "XDG_DATA_HOME": str(home / "data")}
+    subprocess.run([shutil.which("rerun"), "analytics", "disable"], env={**os.environ, **env},
+                   stdin=subprocess.DEVNULL, capture_output=True, check=True, timeout=60)
+    return env
+
+
+@pytest.fixture
+def start_bridge(spawn, rerun_env):
+    """``start_bridge(*ros_args) -> Process``: fountain_bridge, started and subscribed."""
+    def _start(*ros_args: str, wait: bool = True):
+        exe = str(Path(sys.executable).parent / "fountain_bridge")
+        proc = spawn([exe, "--ros-args", *ros_args], name="bridge", env=rerun_env)
+        if wait:
+            assert proc.wait_for_log("waiting for clouds", timeout=60), proc.log()
+        return proc
+    return _start
+
+
+@pytest.fixture
+def start_publisher(spawn):
+    """``start_publisher(particles, seconds=0, start_time=0) -> Process``: the synthetic fountain
+    (``fountain_bench pipeline publish``: no engine) on the simulation node's topics."""
+    def _start(particles: int, seconds: float = 0.0, start_time: float = 0.0, wait_subscriber: bool = False):
+        argv = [sys.executable, "-m", "fountain_sim.bench.pipeline", "publish", "--particles", str(particles),
+                "--seconds", str(seconds), "--start-time", str(start_time)]
+        return spawn(argv + (["--wait-subscriber"] if wait_subscriber else []), name="publisher")
+    return _start
