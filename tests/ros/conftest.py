@@ -127,10 +127,11 @@ def start_bridge(spawn, rerun_env):
 
 @pytest.fixture
 def start_publisher(spawn):
-    """``start_publisher(particles, seconds=0, start_time=0) -> Process``: the synthetic fountain
+    """``start_publisher(particles, seconds=0, start_time=0, rate=30) -> Process``: the synthetic fountain
     (``fountain_bench pipeline publish``: no engine) on the simulation node's topics."""
-    def _start(particles: int, seconds: float = 0.0, start_time: float = 0.0, wait_subscriber: bool = False):
+    def _start(particles: int, seconds: float = 0.0, start_time: float = 0.0, wait_subscriber: bool = False,
+               rate: float = 30.0):
         argv = [sys.executable, "-m", "fountain_sim.bench.pipeline", "publish", "--particles", str(particles),
-                "--seconds", str(seconds), "--start-time", str(start_time)]
+                "--seconds", str(seconds), "--start-time", str(start_time), "--rate", str(rate)]
         return spawn(argv + (["--wait-subscriber"] if wait_subscriber else []), name="publisher")
     return _start
