@@ -5,9 +5,8 @@ them; nothing here times anything except the stepping itself.
 Cases (each ``run(case, RunConfig)`` returns a ``Result`` with error measures and cost):
 
 * ``hydrostatic``: water at rest in a tank; reference p = rho0 g (H - z) with H the fill height
-  (Pascal's law; the SPH form is what Adami et al. 2012, sec. 5.1, test). Errors: density error
-  mean/max over the second half of the run, and the pressure profile error
-  RMS(p - rho0 g (H - z)) / (rho0 g H) at the end.
+  (Pascal's law; the wall test of Adami et al. 2012). Errors over the second half of the run:
+  density error mean and max, and the pressure profile error RMS(p - rho0 g (H - z)) / (rho0 g H).
 * ``dam_break``: a column a wide and 2a tall collapses; reference: the surge-front positions of
   Martin & Moyce (1952), Phil. Trans. R. Soc. A 244, in ``fountain_sim/data/dam_break_martin_moyce.csv``,
   non-dimensional T = t sqrt(2 g / a), Z = front / a. Error: RMS of Z(T) - Z_MM(T) over the data
@@ -199,7 +198,8 @@ def scene_for(case: str, config: RunConfig | None = None) -> Scene:
     so that the factor sets the step of a solver without a sound speed (DFSPH, ballistic) too.
     solver 'dfsph' drops the WCSPH-only settings and replaces artificial viscosity (keyed to a sound
     speed DFSPH does not have) by the Laplacian viscosity it amounts to,
-    nu = alpha c h / 10 with h = support / 2 (Monaghan 2005, Rep. Prog. Phys. 68, eq. 4.11 in 3D).
+    nu = alpha c h / 10 with h = support / 2 (the continuum viscosity of Monaghan's term in 3D; Monaghan 2005,
+    Rep. Prog. Phys. 68).
     """
     c = config or RunConfig()
     d = _base(case)

@@ -266,8 +266,10 @@ def _reading(results) -> list[str]:
                 model = convergence_order([r.config.spacing for r in series],
                                           [r.errors["front_rms_error"] for r in series])
                 numeric = convergence_order([c[0] for c in changes], [c[1] for c in changes])
-                text += (f" {solver.upper()}: the deviation from the experiment does not shrink with spacing "
-                         f"(order {model:.2g}), the change between refinements does (order {numeric:.2g}).")
+                shrinks = lambda order: "shrinks" if order > 0 else "does not shrink"  # noqa: E731
+                text += (f" {solver.upper()}: the deviation from the experiment {shrinks(model)} with spacing "
+                         f"(order {model:.2g}); the change between refinements {shrinks(numeric)} "
+                         f"(order {numeric:.2g}).")
         out.append(text)
     jet = [r for r in results if r.case == "jet"]
     if jet:
