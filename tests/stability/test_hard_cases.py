@@ -1,0 +1,367 @@
+"""Issue 6's hard cases, each checked against the invariants (fountain_sim.sph.invariants) after every
+step, with every registered pressure solver. Coarse resolutions (0.05 m spacing, a few hundred
+particles) and a few tenths of a second: long enough for an explosion to show, short enough for CI.
+
+Tolerances, stated once: energy may exceed its budget by ENERGY_REL_TOL of it (symplectic Euler's
+O(dt) error); the density error bound is per case, because an impact at 30 m/s compresses a fluid
+whose speed of sound is 20 m/s far more than water at rest is compressed.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stability_cases import PRESSURE_SOLVERS, make, rows_by_id, run
+from fountain_sim.sph.invariants import Invariants
+
+ENERGY_REL_TOL = 0.02
+SPACING = 0.05
+#: density error of fluid at rest or gently moving (WCSPH is tuned for ~1 %)
+CALM_DENSITY = 0.05
+#: density error of a fountain: jets land in the basin at 7 m/s and particles leave the nozzle half a
+#: spacing apart
+FOUNTAIN_DENSITY = 0.2
+
+
+def fountain(solver, **overrides):
+    return make("fountain", solver, **{"fluid.spacing": SPACING, **overrides})
+
+
+def tank(solver, **overrides):
+    return make("hydrostatic_tank", solver, **{"fluid.spacing": SPACING, **overrides})
+
+
+def closed_tank(solver, **overrides):
+    """The hydrostatic tank with a lid (for gravity pointing up)."""
+    return tank(solver, boundaries=[{"type": "box", "min": [0.0, 0.0, 0.0], "max": [0.3, 0.3, 0.45],
+                                     "open_top": False}], **overrides)
+
+
+def checked(sim, density_bound=CALM_DENSITY, **kw) -> Invariants:
+    return Invariants(sim, density_bound=density_bound, rel_tol=ENERGY_REL_TOL, **kw)
+
+
+# ------------------------------------------------------------------------------ 1. coincident emission
+def burst(solver, clearance):
+    """200 particles due at one point in the first step: speed 0, no spread, pool room for exactly 200."""
+    sim = fountain(solver, **{"emitter.speeds": [0.0], "emitter.spread": 0.0, "emitter.jitter": 0.0,
+                              "emitter.rate": 1e6, "emitter.clearance": clearance,
+                              "emitter.position": [0.15, 0.15, 0.6]})
+    sim.set("particles.max_count", sim.stats()["alive"] + 200)
+    return sim
+
+
+def test_coincident_emission_is_spaced_by_the_emitter(solver):
+    """The report's fireworks: with the no-overlap rule on (the default clearance), the 200 particles due
+    at one point do not all appear: each waits until the one before has fallen clear."""
+    sim = burst(solver, clearance=0.5)
+    inv = checked(sim)
+    sim.step()
+    inv.check()
+    assert sim.stats()["emitted"] == 1
+    run(sim, 0.3, inv)
+    emitted = sim.stats()["emitted"]
+    assert 2 <= emitted <= 10, emitted  # falling half a spacing from rest takes 0.07 s
+    assert sim.stats()["rollbacks"] == 0
+
+
+def test_coincident_emission_without_clearance_pauses_cleanly(solver):
+    """With the no-overlap rule off, particles pile up at one point. The guard rolls back and retries
+    at smaller steps (each emitting fewer), and when that cannot help it pauses, saying why; what it
+    publishes stays finite and in the domain, and further steps change nothing."""
+    sim = burst(solver, clearance=0.0)
+    for _ in range(200):
+        if sim.step() == 0.0:
+            break
+    stats = sim.stats()
+    assert stats["paused"], "200 coincident particles did not trouble the solver at all"
+    assert "density error" in stats["paused_reason"] or "speed" in stats["paused_reason"]
+    assert stats["rollbacks"] >= 1
+    pos = sim.state.positions.copy()
+    assert np.isfinite(pos).all() and np.isfinite(sim.state.velocities).all()
+    assert ((pos >= sim.lo) & (pos <= sim.hi)).all()
+    t = sim.time
+    assert sim.step() == 0.0 and sim.advance(0.01) == 0
+    assert sim.time == t and np.array_equal(sim.state.positions, pos)
+
+
+# ------------------------------------------------------------------------------ 2. fast jet
+def test_30_m_s_jet_into_a_shallow_basin(solver):
+    """A 30 m/s jet falls back into a basin 5 cm deep at 30 m/s: 1.5 x the fluid's speed of sound.
+    Gravity is 30 g so that it falls back within 0.2 s of flight (at 1 g it would need a 46 m drop).
+    Splashes may fly over the rim and off the 3 m wide scene (the clamp takes them at its side faces),
+    but nothing tunnels: nothing gets below the floor and basin floor (z = 0) or into the nozzle."""
+    sim = fountain(solver, **{"emitter.speeds": [30.0], "emitter.spread": 0.5, "gravity": [0.0, 0.0, -300.0],
+                              "fluid_blocks": [{"type": "basin", "depth": 0.05}], "domain.max": [1.5, 1.5, 2.0]})
+    inv = checked(sim, density_bound=1.0, clamp=False)
+    nozzle = next(b for b in sim.scene.boundaries if b["type"] == "nozzle")
+    top, radius = nozzle["position"][2], nozzle["radius"]
+    end = sim.time + 0.5
+    while sim.time < end:
+        assert sim.step() > 0.0, sim.stats()["paused_reason"]
+        inv.check()
+        pos = sim.state.positions
+        assert pos[:, 2].min() >= -1e-6, f"t={sim.time:.4f} s: a particle below the floor at {pos[:, 2].min():.4g} m"
+        inside = (np.hypot(pos[:, 0], pos[:, 1]) < radius - 1e-6) & (pos[:, 2] < top - 1e-6)
+        assert not inside.any(), f"t={sim.time:.4f} s: a particle inside the nozzle column"
+    stats = sim.stats()
+    assert stats["emitted"] > 100
+    assert stats["wall_collisions"] > 0  # it did hit the walls
+    assert stats["max_speed"] < 40.0
+
+
+# ------------------------------------------------------------------------------ 3. stiff fluid, huge steps
+def controller_bound(sim) -> float:
+    """The CFL bound of the next step [s], from the state before it."""
+    c = sim.solver.sound_speed()
+    vmax = float(np.linalg.norm(sim.state.velocities, axis=1).max()) if sim.state.velocities.size else 0.0
+    return sim.get("time.cfl") * sim.spacing / (c + vmax) if c + vmax > 0 else math.inf
+
+
+STIFF_EMISSION_BUG = (
+    "engine: the emitter's default clearance (0.5 spacing) places a particle 0.6 spacing from the one before; in "
+    "a fluid 100x stiffer that overlap is a stiff spring the step at CFL 0.4 integrates badly: at t = 0.110 s one "
+    "particle is kicked from 9 to 15 m/s and 12 J (15 % of the budget) appear from nowhere in 5 steps. With "
+    "emitter.clearance = 1.0 the same run stays within 2 %. Fix: clearance of about one spacing by default, or a "
+    "time-step bound from the closest pair (dt <= cfl * r_min / c)")
+
+
+@pytest.mark.parametrize("solver", ["wcsph"])  # stiffness is WCSPH's; DFSPH is incompressible
+@pytest.mark.parametrize("clearance", [
+    pytest.param(0.5, marks=pytest.mark.xfail(strict=True, reason=STIFF_EMISSION_BUG)), 1.0])
+def test_stiff_fluid_at_the_controllers_step(solver, clearance):
+    """Stiffness x 100 (speed of sound 10x): the controller shrinks dt 10x and the fountain runs clean."""
+    sim = fountain(solver)
+    sim = fountain(solver, **{"fluid.stiffness": 100.0 * sim.get("fluid.stiffness"), "emitter.clearance": clearance})
+    inv = checked(sim, density_bound=FOUNTAIN_DENSITY)
+    for _ in range(1500):
+        bound = controller_bound(sim)
+        dt = sim.step()
+        assert 0.0 < dt <= bound * (1 + 1e-9)
+        inv.check()
+    assert sim.stats()["rollbacks"] == 0
+
+
+def test_a_step_ten_times_too_large_is_capped(solver):
+    """dt_max 10x the step the controller takes in the running fountain: the steps stay within its
+    CFL bound and the fountain runs clean."""
+    sim = fountain(solver)
+    inv = checked(sim, density_bound=FOUNTAIN_DENSITY)
+    run(sim, 0.1, inv)
+    sim.set("time.dt_max", min(10.0 * sim.stats()["dt"], sim.settings().get("time.dt_max").maximum))
+    for _ in range(500):
+        bound = controller_bound(sim)
+        assert sim.step() <= bound * (1 + 1e-9)
+        inv.check()
+    assert sim.stats()["rollbacks"] == 0
+
+
+# ------------------------------------------------------------------------------ 4. overlapping start
+def test_block_at_half_the_rest_spacing_pauses_before_publishing_anything(solver):
+    """A block squeezed to half the rest spacing is at 8x the rest density: its pressure (Tait:
+    8^7 B; DFSPH: the whole compression removed in one step) would blow it apart at hundreds of m/s.
+    The guard tries smaller steps, then pauses on the first step, naming the density error or the
+    speed; the state stays exactly as given."""
+    sim = tank(solver)
+    pos = sim.state.positions
+    pos[:] = pos.min(0) + 0.5 * (pos - pos.min(0))
+    given = sim.state.positions[rows_by_id(sim)].copy()
+    assert sim.step() == 0.0
+    stats = sim.stats()
+    assert stats["paused"], "a block at 8x the rest density did not trouble the solver"
+    assert "density error" in stats["paused_reason"] or "speed" in stats["paused_reason"], stats["paused_reason"]
+    assert stats["rollbacks"] == sim.guard.max_retries + 1
+    assert stats["time"] == 0.0 and stats["step"] == 0
+    assert np.array_equal(sim.state.positions[rows_by_id(sim)], given)
+    assert np.isfinite(sim.state.velocities).all() and not sim.state.velocities.any()
+
+
+# ------------------------------------------------------------------------------ 5. live jumps
+def jump_run(sim, inv, key, value, before=0.2, after=0.3):
+    run(sim, before, inv)
+    old = sim.get(key)
+    sim.set(key, value)
+    inv.changed(key, old)
+    run(sim, after, inv)
+
+
+def test_gravity_times_ten_and_reversed(solver):
+    """The water falls 15 cm up onto the lid at 10 g."""
+    sim = closed_tank(solver)
+    inv = checked(sim, density_bound=0.5)  # it hits the lid at 5 m/s: Mach 0.2 for WCSPH
+    jump_run(sim, inv, "gravity", [0.0, 0.0, 98.1])
+    z = sim.state.positions[:, 2]
+    assert z.mean() > 0.25  # it went up
+    assert sim.stats()["rollbacks"] == 0
+
+
+def test_emitter_rate_times_100(solver):
+    sim = fountain(solver)
+    inv = checked(sim, density_bound=0.3)
+    jump_run(sim, inv, "emitter.rate", 100.0 * sim.get("emitter.rate"))
+
+
+def test_max_count_cut_to_a_tenth_of_the_alive(solver):
+    sim = fountain(solver)
+    inv = checked(sim, density_bound=0.3)
+    run(sim, 0.2, inv)
+    cut = max(sim.stats()["alive"] // 10, 1)
+    jump_run(sim, inv, "particles.max_count", cut, before=0.0)
+    assert sim.stats()["alive"] <= cut
+
+
+@pytest.mark.parametrize("solver", ["wcsph"])  # stiffness is WCSPH's; DFSPH is incompressible
+def test_stiffness_times_a_hundredth(solver):
+    """Speed of sound 2 m/s under a 7 m/s jet: a soft, strongly compressed fluid, but no blow-up."""
+    sim = fountain(solver)
+    inv = checked(sim, density_bound=1.0)
+    jump_run(sim, inv, "fluid.stiffness", 0.01 * sim.get("fluid.stiffness"))
+
+
+VISCOUS_DT_BUG = ("engine: Simulation.choose_dt has no viscous limit dt <= 0.125 h^2 / nu (Morris et al. 1997 "
+                  "eq. 36); at nu = 10 m^2/s and h = 0.05 m that is 3.1e-5 s, the controller takes ~1e-3 s and the "
+                  "explicit viscosity pumps energy in (kinetic energy 0 -> 60 J in one step); with dt_max = 3e-5 s "
+                  "the same run stays within its energy budget")
+
+
+@pytest.mark.parametrize("viscosity", [
+    "minimum", pytest.param("maximum", marks=pytest.mark.xfail(strict=True, reason=VISCOUS_DT_BUG))])
+def test_viscosity_at_the_ends_of_its_range(solver, viscosity):
+    sim = fountain(solver)
+    setting = sim.settings().get("fluid.viscosity")
+    inv = checked(sim, density_bound=0.3)
+    jump_run(sim, inv, "fluid.viscosity", setting.minimum if viscosity == "minimum" else setting.maximum)
+    assert sim.stats()["rollbacks"] == 0
+
+
+# ------------------------------------------------------------------------------ 6. long hydrostatic tank
+FREE_FALL = math.sqrt(2 * 9.81 * 0.3)  # [m/s] the speed scale of water 0.3 m deep
+_tanks: dict[str, dict] = {}
+
+
+def tank_20_s(solver) -> dict:
+    """20 s of the tank (run once per solver, shared by the two tests below): the invariants after every
+    step, and the largest speed after the first second and over the last 5 s."""
+    if solver not in _tanks:
+        sim = tank(solver)
+        inv = Invariants(sim, density_bound=CALM_DENSITY, rel_tol=0.01)
+        out = {"failure": None, "fastest": 0.0, "fastest_at": 0.0, "late": 0.0}
+        try:
+            while sim.time < 20.0:
+                assert sim.step() > 0.0, sim.stats()["paused_reason"]
+                inv.check()
+                vmax = sim.stats()["max_speed"]
+                if sim.time > 1.0 and vmax > out["fastest"]:
+                    out["fastest"], out["fastest_at"] = vmax, sim.time
+                if sim.time > 15.0:
+                    out["late"] = max(out["late"], vmax)
+        except AssertionError as e:
+            out["failure"] = str(e)
+        out["drift"] = inv.total_energy() / inv.initial_energy - 1.0
+        _tanks[solver] = out
+    return _tanks[solver]
+
+
+DFSPH_TANK_BUG = ("engine (DFSPH): the tank at rest gains energy: +0.5 J by 0.5 s, +20 J (+37 % of the 53 J "
+                  "initial energy) by 2.5 s, 3.3 m/s, water over the tank wall by 3.4 s (0.05 m spacing; at "
+                  "0.0375 m: +10 J, 2 m/s). WCSPH holds the same tank within its energy budget")
+WCSPH_REST_BUG = ("engine (WCSPH): the tank never settles at 0.05 m spacing: its energy stays bounded (below the "
+                  "initial), but bursts of 0.26-0.4 m/s (11-16 % of sqrt(2 g d)) recur throughout the 20 s and "
+                  "particles wander 3 spacings from their start")
+
+
+def solvers_with(bugs: dict):
+    return [pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=bugs[name])) if name in bugs else name
+            for name in PRESSURE_SOLVERS]
+
+
+@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG}))
+def test_hydrostatic_tank_20_s_energy_stays_bounded(solver):
+    """Energy never exceeds its initial value by more than 1 % in 20 s, and all invariants hold."""
+    out = tank_20_s(solver)
+    assert out["failure"] is None, out["failure"]
+    assert abs(out["drift"]) < 0.01, out["drift"]
+
+
+@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG, "wcsph": WCSPH_REST_BUG}))
+def test_hydrostatic_tank_20_s_stays_at_rest(solver):
+    """Still water stays still: after the first second no particle moves faster than 10 % of the
+    free-fall speed sqrt(2 g d), and over the last 5 s none faster than 2 % of it."""
+    out = tank_20_s(solver)
+    assert out["failure"] is None, out["failure"]
+    assert out["fastest"] < 0.1 * FREE_FALL, f"t={out['fastest_at']:.2f} s: {out['fastest']:.3g} m/s in still water"
+    assert out["late"] < 0.02 * FREE_FALL, f"still moving at {out['late']:.3g} m/s after 15 s"
+
+
+# ------------------------------------------------------------------------------ 7. zero gravity, edges
+def blob(solver):
+    """Two 6^3 blocks with no gravity and no walls in a 1 m box, one in the min corner, one in the max
+    corner, with particles exactly on the domain faces there and on every other cell face: the
+    spacing 1/16 m makes lattice points, cell faces (support 1/8 m) and domain faces exact binary
+    fractions."""
+    s = 1.0 / 16.0
+    sim = make("hydrostatic_tank", solver, **{
+        "fluid.spacing": s, "gravity": [0.0, 0.0, 0.0], "boundaries": [],
+        "domain.min": [0.0, 0.0, 0.0], "domain.max": [1.0, 1.0, 1.0],
+        "fluid_blocks": [{"type": "box", "min": [0.0, 0.0, 0.0], "max": [6 * s, 6 * s, 6 * s]},
+                         {"type": "box", "min": [1 - 6 * s] * 3, "max": [1.0, 1.0, 1.0]}]})
+    pos = sim.state.positions
+    pos[:] = np.where(pos < 0.5, np.round(pos / s - 0.5), np.round(pos / s + 0.5)) * s  # 0..5 s, 11..16 s
+    return sim
+
+
+def jittered_blob(solver, **overrides):
+    """A 6^3 blob jittered by 10 % of the spacing, in zero gravity in the middle of a 2 m box."""
+    s = 1.0 / 16.0
+    sim = make("hydrostatic_tank", solver, **{
+        "fluid.spacing": s, "gravity": [0.0, 0.0, 0.0], "boundaries": [],
+        "domain.min": [0.0, 0.0, 0.0], "domain.max": [2.0, 2.0, 2.0],
+        "fluid_blocks": [{"type": "box", "min": [0.8125] * 3, "max": [0.8125 + 6 * s] * 3}], **overrides})
+    sim.state.positions[:] += 0.1 * s * np.random.default_rng(0).uniform(-1.0, 1.0, (sim.pool.n, 3))
+    return sim
+
+
+def median_radius(sim) -> float:
+    pos = sim.state.positions
+    return float(np.median(np.linalg.norm(pos - pos.mean(0), axis=1)))
+
+
+@pytest.mark.parametrize("solver", ["wcsph"])  # negative pressure (cohesion) is WCSPH's
+def test_zero_gravity_blob_with_cohesion_relaxes_and_holds(solver):
+    """With negative pressure allowed, the jittered blob relaxes in place: its median radius stays
+    within 10 %, it never moves faster than 0.2 m/s, and it gains no energy (budget: its initial
+    elastic energy)."""
+    sim = jittered_blob(solver, **{"fluid.clamp_negative_pressure": False})
+    radius0 = median_radius(sim)
+    inv = checked(sim, density_bound=0.3)
+    run(sim, 0.5, inv)
+    assert abs(median_radius(sim) / radius0 - 1.0) < 0.1
+    assert sim.stats()["max_speed"] < 0.2
+
+
+def test_zero_gravity_blob_without_cohesion_disperses_without_blowing_apart(solver):
+    """With pressure clamped at 0 (the default: no cohesion) nothing holds the blob together, so the
+    push of its overlaps spreads it, but slowly (under 2 m/s; speed of sound 24 m/s) and with no
+    energy gained. WCSPH's budget is its initial elastic energy; DFSPH removes the compression in its
+    first step (a velocity kick), so its budget is the energy after that step."""
+    sim = jittered_blob(solver)
+    if solver != "wcsph":
+        assert sim.step() > 0.0
+    inv = checked(sim, density_bound=0.3)
+    run(sim, 0.5, inv)
+    assert sim.stats()["max_speed"] < 2.0
+
+
+def test_particles_exactly_on_cell_and_domain_faces_stay_put(solver):
+    """Unjittered blobs whose particles sit exactly on cell faces and on the domain's min and max faces:
+    at rest density with no gravity nothing pushes, so nothing moves (round-off aside, which the clamp
+    on the bare domain faces absorbs) and nothing leaves the domain."""
+    sim = blob(solver)
+    pos0 = sim.state.positions[rows_by_id(sim)].copy()
+    assert (pos0 == 0.0).any(axis=0).all() and (pos0 == 1.0).any(axis=0).all()
+    inv = checked(sim, clamp=False)
+    run(sim, 0.2, inv)
+    moved = np.abs(sim.state.positions[rows_by_id(sim)] - pos0).max()
+    assert moved < 1e-6 * sim.spacing, moved
