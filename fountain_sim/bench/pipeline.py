@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import fcntl
+import functools
 import math
 import os
 import re
@@ -43,9 +44,9 @@ GEOMETRY = [
 PARTICLE_RADIUS_M = 0.008
 
 
-def synthetic_fountain(n: int, t: float, seed: int = 0):
-    """N particles of a three-storey ballistic fountain at time t [s]: positions, velocities (N, 3),
-    density, pressure, age (N,), float32, SI. Each particle relaunches from the nozzle every lifetime."""
+@functools.lru_cache(maxsize=4)
+def _launches(n: int, seed: int):
+    """Per particle: launch velocity (N, 3) [m/s], flight time (N,) [s], age offset [s] (float32)."""
     rng = np.random.default_rng(seed)
     storey = rng.integers(0, 3, n)
     speed = np.array([2.2, 3.0, 3.8])[storey] * (1.0 + 0.03 * rng.standard_normal(n))
@@ -53,16 +54,26 @@ def synthetic_fountain(n: int, t: float, seed: int = 0):
     azimuth = rng.uniform(0.0, 2.0 * math.pi, n)
     launch = np.stack([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)], 1) * speed[:, None]
     flight = 2.0 * launch[:, 2] / -GRAVITY[2] + 0.15  # up and down to nozzle height, and a little more
-    age = (t + rng.uniform(0.0, 1.0, n) * flight) % flight
-    positions = np.array([0.0, 0.0, NOZZLE_Z_M]) + launch * age[:, None] + 0.5 * GRAVITY * (age ** 2)[:, None]
-    velocities = launch + GRAVITY * age[:, None]
+    f = np.float32
+    return launch.astype(f), flight.astype(f), (rng.uniform(0.0, 1.0, n) * flight).astype(f)
+
+
+def synthetic_fountain(n: int, t: float, seed: int = 0):
+    """N particles of a three-storey ballistic fountain at time t [s]: positions, velocities (N, 3),
+    density, pressure, age (N,), float32, SI. Each particle relaunches from the nozzle every flight."""
+    launch, flight, offset = _launches(n, seed)
+    age = np.fmod(offset + np.float32(t), flight)
+    g = GRAVITY.astype(np.float32)
+    positions = launch * age[:, None]
+    positions += (0.5 * g) * (age * age)[:, None]
+    positions[:, 2] += np.float32(NOZZLE_Z_M)
+    velocities = launch + g * age[:, None]
     below = positions[:, 2] < 0.0
     positions[below, 2] = 0.0
     velocities[below] = 0.0
-    density = 1000.0 + 15.0 * np.cos(3.0 * age)
-    pressure = 50.0 * (density - 1000.0)
-    f = np.float32
-    return positions.astype(f), velocities.astype(f), density.astype(f), pressure.astype(f), age.astype(f)
+    density = np.float32(1000.0) + np.float32(15.0) * np.cos(np.float32(3.0) * age)
+    pressure = np.float32(50.0) * (density - np.float32(1000.0))
+    return positions, velocities, density, pressure, age
 
 
 # ---------------------------------------------------------------------------------------------- publisher
@@ -225,7 +236,8 @@ def bench_delivery(n: int, rate: float, seconds: float, sink: str, folder: Path,
     pct = 100.0 * lost / max(published, 1)
     hz = in_rrd / max(wall, 1e-9)
     ok = "ok" if hz >= TARGET_RATE_HZ * 0.99 and pct < TARGET_DROPPED_PCT else "below target"
-    print(f"deliver {n:>7} particles @ {rate:g} Hz for {wall:.1f} s: published {published}, bridge received "
+    print(f"deliver {n:>7} particles @ {rate:g} Hz: published {published} in {wall:.1f} s "
+          f"({published / max(wall, 1e-9):.1f} Hz), bridge received "
           f"{received}, logged {logged}, in Rerun {in_rrd} ({exact} with {n} points) = {hz:.1f} Hz; "
           f"dropped {lost} ({pct:.1f} %)  [{ok}]", flush=True)
     if bridge.returncode != 0 or not b:
