@@ -2,12 +2,13 @@
 
 After each step the guard scans the particles once (numba) for three signs of a blow-up:
 a non-finite position or velocity, a speed beyond ``speed_factor`` times the fastest speed the scene
-can produce honestly (the speed of sound, or launch plus free-fall speed, whichever is larger), and a
-compression rho/rho0 - 1 beyond ``density_bound``. On one it rolls the step back and retries at half
-the failed dt, at most ``max_retries`` times before a step from beyond the failed state passes; the
-dt that worked is held until then, and then grows back by ``regrow`` per good step. A compression is found one step late (the density a step computes is that of the state it
-starts from), so it rolls back two steps: the one that compressed the fluid is the one retried.
-If no retry helps, the simulation pauses (steps do nothing) and ``paused_reason`` says why.
+can produce honestly (see ``reference_speed``), and a compression rho/rho0 - 1 beyond
+``density_bound``. On one it rolls the step back and retries at half the failed dt, at most
+``max_retries`` times before a step from beyond the failed state passes; the dt that worked is held
+until then, and then grows back by ``regrow`` per good step. A compression is found one step late
+(the density a step computes is that of the state it starts from), so it rolls back two steps: the
+one that compressed the fluid is the one retried. If no retry helps, the simulation pauses (steps
+do nothing, the last good state stays published) and ``paused_reason`` says why.
 
 A snapshot copies the alive rows of every pool field into buffers kept between steps (no allocation
 once sized), plus the scalar state of the simulation, its solver, effects and emitter, and the
@@ -161,7 +162,8 @@ class StepGuard:
             return "finite", f"particle id {int(a['id'][bad])} has a non-finite position, velocity or density"
         limit = self.speed_factor * self.reference_speed()
         if math.sqrt(speed2) > limit:
-            return "speed", f"speed {math.sqrt(speed2):.3g} m/s exceeds {self.speed_factor:g} x {limit / self.speed_factor:.3g} m/s"
+            return "speed", (f"speed {math.sqrt(speed2):.3g} m/s exceeds {self.speed_factor:g} x "
+                             f"{limit / self.speed_factor:.3g} m/s")
         if compression > self.density_bound:
             return "density", (f"density error {compression:.3g} (particle id {int(a['id'][worst])}) "
                                f"exceeds {self.density_bound:g}")

@@ -83,8 +83,8 @@ class Invariants:
         self.abs_tol = abs_tol
         self.energy = energy
         self.clamp = clamp  # False where fluid rests on a bare domain face (the clamp is its only wall)
-        #: the energy the fluid may have [J]
         refresh_density(sim)
+        #: the energy the fluid may have [J]
         self.budget = self.total_energy()
         self.initial_energy = self.budget
         self.clamp_start = sim.clamp_count
@@ -113,7 +113,7 @@ class Invariants:
         their mass adds to their neighbours' density (a jet leaves the nozzle half a spacing apart).
         Found exactly, as the internal energy with them minus that with their mass set to zero."""
         sim = self.sim
-        if internal_energy(sim) == 0.0 and sim.solver.name != "wcsph":
+        if sim.solver.name != "wcsph":
             return 0.0
         a, n = sim.pool.arrays, sim.pool.n
         with_them = internal_energy(sim)
@@ -144,7 +144,8 @@ class Invariants:
         if outside.any():
             self._fail(f"{int(outside.sum())} particles outside the domain, e.g. {pos[outside][0].tolist()}")
         if self.clamp and sim.clamp_count != self.clamp_start:
-            self._fail(f"the domain clamp acted {sim.clamp_count - self.clamp_start} times (a wall let particles through)")
+            self._fail(f"the domain clamp acted {sim.clamp_count - self.clamp_start} times "
+                       "(a wall let particles through)")
         if sim.uses_grid and n:
             error = float(np.max(a["density"][:n])) / sim.values["fluid.rest_density"] - 1.0
             self.worst_density_error = max(self.worst_density_error, error)
