@@ -168,7 +168,7 @@ def bench_encode(n: int, folder: Path) -> None:
     from std_msgs.msg import Header
 
     from ..ros import pointcloud
-    from ..ros.bridge_node import colors_of
+    from ..ros.bridge_node import colors_of, percentile_range
 
     arrays = synthetic_fountain(n, 0.7)
     header = Header(frame_id="fountain")
@@ -182,7 +182,7 @@ def bench_encode(n: int, folder: Path) -> None:
 
     def bridge_work():
         points = pointcloud.decode(msg)
-        colors = colors_of(points["speed"], *np.percentile(points["speed"][::5], [2, 98]))
+        colors = colors_of(points["speed"], *percentile_range(points["speed"]))
         rec.log("fountain/particles", rr.Points3D(pointcloud.xyz(points), colors=colors, radii=[0.01]))
 
     work_ms = _time_ms(bridge_work, 30)

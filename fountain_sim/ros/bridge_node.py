@@ -102,6 +102,9 @@ _VIRIDIS = np.array([(68, 1, 84), (72, 40, 120), (62, 74, 137), (49, 104, 142), 
                      (31, 158, 137), (53, 183, 121), (109, 205, 89), (180, 222, 44), (253, 231, 37)], float)
 COLORMAP = np.stack([np.interp(np.linspace(0, 1, 256), np.linspace(0, 1, len(_VIRIDIS)), _VIRIDIS[:, c])
                      for c in range(3)], axis=1).round().astype(np.uint8)
+#: The same table packed as Rerun stores colours (0xRRGGBBAA): one uint32 a point, nothing to convert.
+COLORMAP_PACKED = ((COLORMAP[:, 0].astype(np.uint32) << 24) | (COLORMAP[:, 1].astype(np.uint32) << 16)
+                   | (COLORMAP[:, 2].astype(np.uint32) << 8) | np.uint32(255))
 
 #: SimStats field -> entity path under ``stats/`` (grouped as the blueprint shows them).
 STATS_SERIES = {
@@ -166,10 +169,18 @@ def blueprint() -> rrb.Blueprint:
 
 
 def colors_of(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """(N, 3) uint8 colormap colours of ``values`` mapped linearly from [lo, hi] onto the table."""
+    """(N,) packed RGBA colormap colours of ``values`` mapped linearly from [lo, hi] onto the table."""
     scale = (len(COLORMAP) - 1) / (hi - lo) if hi > lo else 0.0
-    index = np.clip((values - lo) * scale, 0, len(COLORMAP) - 1).astype(np.uint8)
-    return COLORMAP[index]
+    x = np.subtract(values, lo, dtype=np.float32)
+    x *= scale
+    np.clip(x, 0, len(COLORMAP) - 1, out=x)
+    return COLORMAP_PACKED[x.astype(np.uint8)]
+
+
+def percentile_range(values: np.ndarray) -> tuple[float, float]:
+    """2nd and 98th percentile of ``values``, from about 4096 of them (plenty for a colour scale)."""
+    lo, hi = np.percentile(values[:: max(1, len(values) // 4096)], [2.0, 98.0])
+    return float(lo), float(hi)
 
 
 def trail_strips(positions: np.ndarray, velocities: np.ndarray, count: int, length: int, period_s: float,
@@ -577,7 +588,7 @@ class BridgeNode(Node):
         else:
             self._warn_once(f"field {field}", f"{cfg['topic']} has no field {field!r} to colour by "
                             f"(fields: {', '.join(names)}); drawing one colour")
-            colors = COLORMAP[len(COLORMAP) // 2][None, :]
+            colors = COLORMAP_PACKED[len(COLORMAP) // 2 : len(COLORMAP) // 2 + 1]
         radius = cfg["point_radius"] or self._radius or FALLBACK_RADIUS_M
         rec = self.sink.rec
         rec.log("fountain/particles", rr.Points3D(positions, colors=colors, radii=[radius]))
@@ -596,8 +607,7 @@ class BridgeNode(Node):
             return fixed[0], fixed[1]
         if len(values) == 0:
             return (0.0, 1.0) if self._range is None else self._range
-        sample = values[:: max(1, len(values) // 20000)]
-        lo, hi = (float(x) for x in np.percentile(sample, [2.0, 98.0]))
+        lo, hi = percentile_range(values)
         if self._range is not None:
             lo, hi = 0.8 * self._range[0] + 0.2 * lo, 0.8 * self._range[1] + 0.2 * hi
         self._range = (lo, hi)
