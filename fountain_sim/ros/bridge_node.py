@@ -451,7 +451,8 @@ class BridgeNode(Node):
     # ------------------------------------------------------------------ logging thread
     def _run(self) -> None:
         log = self.get_logger()
-        next_log = next_report = time.monotonic()
+        next_log = time.monotonic()
+        next_report = next_log + self.cfg["report_period"]
         window = (time.monotonic(), 0, 0, 0)  # (wall, received, logged, dropped) at the report start
         while not self._stop.is_set():
             with self._lock:
