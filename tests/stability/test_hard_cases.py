@@ -264,9 +264,11 @@ def tank_20_s(solver) -> dict:
     return _tanks[solver]
 
 
-DFSPH_TANK_BUG = ("engine (DFSPH): the tank at rest gains energy: +0.5 J by 0.5 s, +20 J (+37 % of the 53 J "
+DFSPH_TANK_BUG = ("engine (DFSPH): the tank at rest gains energy: +0.4 J by 0.5 s, +20 J (+37 % of the 53 J "
                   "initial energy) by 2.5 s, 3.3 m/s, water over the tank wall by 3.4 s (0.05 m spacing; at "
-                  "0.0375 m: +10 J, 2 m/s). WCSPH holds the same tank within its energy budget")
+                  "0.0375 m: +10 J, 2 m/s). Smaller steps make it worse (dt_max 1 ms: +42 J, 0.5 ms: +77 J at "
+                  "2.5 s): a per-step correction that does not vanish at rest. WCSPH holds the same tank within "
+                  "its energy budget")
 WCSPH_REST_BUG = ("engine (WCSPH): the tank never settles at 0.05 m spacing: its energy stays bounded (below the "
                   "initial), but bursts of 0.26-0.4 m/s (11-16 % of sqrt(2 g d)) recur throughout the 20 s and "
                   "particles wander 3 spacings from their start")
