@@ -220,6 +220,9 @@ def collide(pos, vel, n, dt, planes, cylinders):
     count = 0
     eps = 1e-6
     for i in prange(n):
+        # faces are widened by this step's travel, so a particle crossing an edge or a corner of two
+        # faces (where it may cross each plane just beside the other face) is caught by one of them
+        margin = dt * math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2) + 1e-9
         for k in range(planes.shape[0]):
             axis = int(planes[k, 0])
             off = planes[k, 1]
@@ -227,26 +230,27 @@ def collide(pos, vel, n, dt, planes, cylinders):
             old = new - dt * vel[i, axis]
             if (old >= 0.0) == (new >= 0.0):
                 continue
-            # where it crossed
-            f = old / (old - new)
+            f = old / (old - new)  # fraction of the step at which it crossed
             inside = False
             if planes[k, 2] == 0.0:
                 u = 1 if axis == 0 else 0
                 v = 1 if axis == 2 else 2
                 pu = pos[i, u] - dt * vel[i, u] * (1.0 - f)
                 pv = pos[i, v] - dt * vel[i, v] * (1.0 - f)
-                inside = planes[k, 3] <= pu <= planes[k, 4] and planes[k, 5] <= pv <= planes[k, 6]
+                inside = planes[k, 3] - margin <= pu <= planes[k, 4] + margin and \
+                    planes[k, 5] - margin <= pv <= planes[k, 6] + margin
             else:
                 px = pos[i, 0] - dt * vel[i, 0] * (1.0 - f) - planes[k, 3]
                 py = pos[i, 1] - dt * vel[i, 1] * (1.0 - f) - planes[k, 4]
-                inside = px * px + py * py <= planes[k, 5] * planes[k, 5]
+                rr = planes[k, 5] + margin
+                inside = px * px + py * py <= rr * rr
             if inside:
                 pos[i, axis] = off + (eps if old >= 0.0 else -eps)
                 vel[i, axis] = 0.0
                 count += 1
         for k in range(cylinders.shape[0]):
             z = pos[i, 2]
-            if z < cylinders[k, 3] or z > cylinders[k, 4]:
+            if z < cylinders[k, 3] - margin or z > cylinders[k, 4] + margin:
                 continue
             r = cylinders[k, 2]
             dx = pos[i, 0] - cylinders[k, 0]

@@ -1,0 +1,55 @@
+"""Walls: lattice-shell sampling gives resting fluid its rest density, and the no-tunnelling guard."""
+import numpy as np
+import pytest
+
+from fountain_sim.sph import Scene, Simulation
+from fountain_sim.sph.boundary import collide, wall_surfaces
+
+BOX = [{"type": "box", "min": [0, 0, 0], "max": [1, 1, 1], "open_top": True}]
+BASIN = [{"type": "basin", "center": [0, 0, 0], "radius": 0.5, "height": 0.3},
+         {"type": "nozzle", "position": [0, 0, 0.2], "radius": 0.05, "height": 0.2}]
+
+
+def run_guard(items, pos, vel, dt=1e-3):
+    planes, cylinders = wall_surfaces(items)
+    pos, vel = np.array(pos, float), np.array(vel, float)
+    count = collide(pos, vel, len(pos), dt, planes, cylinders)
+    return count, pos, vel
+
+
+def test_resting_fluid_next_to_walls_edges_and_corners_has_rest_density():
+    """Without gravity, a block filling the tank is at rho0 everywhere, corners included (to 0.1 %)."""
+    sim = Simulation(Scene.load("hydrostatic_tank").with_overrides({"gravity": [0, 0, 0], "fluid.spacing": 0.03}))
+    sim.update_neighbours()
+    sim.compute_density()
+    st = sim.state
+    below_surface = st.positions[:, 2] < st.positions[:, 2].max() - 2 * sim.spacing
+    assert np.allclose(st.density[below_surface], 1000.0, rtol=1e-3)
+
+
+def test_guard_stops_crossings_of_box_faces_edges_and_corners():
+    pos = [[-0.004, 0.5, 0.5], [0.5, 0.5, -0.002], [-0.004, 0.5, -0.001], [-0.001, -0.002, -0.003]]
+    vel = [[-10, 0, 0], [0, 0, -5], [-10, 0, -3], [-3, -4, -5]]
+    count, p, v = run_guard(BOX, pos, vel)
+    assert count >= 4
+    assert np.all(p >= 0.0) and np.all(p <= 1.0)
+    assert v[0, 0] == 0 and v[1, 2] == 0
+
+
+def test_guard_leaves_free_particles_and_the_open_top_alone():
+    pos = [[0.5, 0.5, 0.5], [0.5, 0.5, 1.002]]
+    vel = [[1, 1, 1], [0, 0, 5]]
+    count, p, _ = run_guard(BOX, pos, vel)
+    assert count == 0 and np.array_equal(p, pos)
+
+
+@pytest.mark.parametrize("start,velocity,check", [
+    ([0.3, 0.0, -0.001], [0, 0, -3], lambda p: p[2] >= 0.0),                       # basin floor
+    ([0.501, 0.0, 0.1], [3, 0, 0], lambda p: np.hypot(p[0], p[1]) <= 0.5),          # basin wall, from inside
+    ([0.499, 0.0, 0.1], [-3, 0, 0], lambda p: np.hypot(p[0], p[1]) >= 0.5),         # basin wall, from outside
+    ([0.0, 0.02, 0.199], [0, 0, -3], lambda p: p[2] >= 0.2),                        # nozzle cap
+    ([0.049, 0.0, 0.1], [-3, 0, 0], lambda p: np.hypot(p[0], p[1]) >= 0.05),        # nozzle side
+])
+def test_guard_on_basin_and_nozzle(start, velocity, check):
+    count, p, _ = run_guard(BASIN, [start], [velocity])
+    assert count == 1 and check(p[0])
