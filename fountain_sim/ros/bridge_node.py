@@ -300,9 +300,9 @@ class Sink:
             except Exception as e:  # no viewer binary, no display: say why, retry later
                 self.log.warning(f"could not spawn the Rerun viewer: {e}")
         elif self.kind == "serve" and (self.server is None or self.server.poll() is not None):
-            exe = shutil.which("rerun")
+            exe = rerun_binary()
             if exe is None:
-                self.log.error("no 'rerun' executable on PATH (it comes with rerun-sdk)")
+                self.log.error("no rerun binary (it comes with rerun-sdk as rerun_cli/rerun)")
                 return
             argv = [exe, "--bind", "127.0.0.1", "--serve-web", "--port", str(self.grpc_port),
                     "--web-viewer-port", str(self.web_port), "--hide-welcome-screen"]
@@ -323,6 +323,17 @@ class Sink:
                 self.server.wait(timeout=5.0)
             except subprocess.TimeoutExpired:
                 self.server.kill()
+
+
+def rerun_binary() -> str | None:
+    """The rerun executable itself. Not the ``rerun`` console script: that is a Python wrapper which
+    runs the binary as its child, so stopping the wrapper would leave the server running."""
+    path = os.environ.get("RERUN_CLI_PATH")
+    if not path:
+        import rerun_cli
+
+        path = os.path.join(os.path.dirname(rerun_cli.__file__), "rerun")
+    return path if os.access(path, os.X_OK) else shutil.which("rerun")
 
 
 try:

@@ -1,7 +1,7 @@
 """Shared helpers for the ROS tests: a real rclpy node in the test process (``ros``) that subscribes,
 calls services and sets parameters the way ``ros2 param set`` does, on the session's DDS domain;
 and for the bridge tests: ``start_bridge``, ``start_publisher`` (a synthetic fountain, no engine),
-``rerun_env`` (Rerun with analytics off) and ``free_port``."""
+``rerun_env`` (Rerun with analytics off), ``free_port`` and ``listening``."""
 from __future__ import annotations
 
 import os
@@ -97,6 +97,17 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def listening(port: int) -> bool:
+    """Whether something accepts TCP connections on 127.0.0.1:port."""
+    import socket
+
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+            return True
+    except OSError:
+        return False
 
 
 @pytest.fixture(scope="session")

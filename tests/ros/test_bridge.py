@@ -5,6 +5,7 @@ what the recording must hold is known exactly; one test runs the real simulation
 """
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import signal
@@ -24,7 +25,7 @@ from fountain_sim.bench.pipeline import PARTICLE_RADIUS_M, synthetic_fountain
 from fountain_sim.ros import FIRST_CLOUD_LOG, PARTICLES_TOPIC
 from fountain_sim.ros.bridge_node import COLORMAP, SINK_FORMS
 
-from .conftest import free_port
+from .conftest import free_port, listening
 
 BRIDGE = "/fountain_bridge"
 
@@ -238,3 +239,16 @@ def test_real_simulation_keeps_serving_when_a_bridge_is_killed(start_sim, start_
     reports = len(re.findall(streaming, kept.log()))
     assert wait_for_match(kept, streaming, timeout=30, count=reports + 3), kept.log()
     assert sim.alive() and "no cloud for" not in kept.log(), kept.log() + sim.log()
+
+
+def test_served_viewer_goes_with_the_bridge_even_when_it_is_killed(start_bridge):
+    grpc_port, web_port = free_port(), free_port()
+    bridge = start_bridge("-p", "rerun:=serve", "-p", f"serve.grpc_port:={grpc_port}",
+                          "-p", f"serve.web_port:={web_port}")
+    assert bridge.wait_for_log("web viewer: http://127.0.0.1:", timeout=60), bridge.log()
+    assert listening(grpc_port) and listening(web_port)
+    os.kill(bridge.pid, signal.SIGKILL)  # the bridge alone, not its process group
+    deadline = time.monotonic() + 15
+    while (listening(grpc_port) or listening(web_port)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not listening(grpc_port) and not listening(web_port)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import re
-import socket
 import subprocess
 import time
 import urllib.parse
@@ -22,7 +21,7 @@ from PIL import Image
 
 from fountain_sim.ros.bridge_node import COLORMAP
 
-from .conftest import free_port
+from .conftest import free_port, listening
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM_FLAGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
@@ -52,14 +51,6 @@ def colormap_pixels(image: np.ndarray, tolerance: float = 18.0) -> np.ndarray:
         closer = d < best_d
         best[closer], best_d[closer] = level, d[closer]
     return best.reshape(image.shape[:2])
-
-
-def listening(port: int) -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-            return True
-    except OSError:
-        return False
 
 
 def test_web_viewer_shows_the_fountain_points(chromium, start_bridge, start_publisher, tmp_path):
