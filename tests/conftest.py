@@ -9,39 +9,25 @@
 """
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import pytest
 
+from fountain_sim.ros.domain import take_domain_id
+
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def _take_domain_id() -> tuple[int, object]:
-    lock_dir = Path(tempfile.gettempdir()) / "fountain_sim_domains"
-    lock_dir.mkdir(exist_ok=True)
-    for domain in range(1, 101):
-        handle = open(lock_dir / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError("no free ROS_DOMAIN_ID in 1..100 (100 test sessions running?)")
 
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 if "FOUNTAIN_TEST_DOMAIN_ID" in os.environ:  # a parent test session handed its domain down
     os.environ["ROS_DOMAIN_ID"] = os.environ["FOUNTAIN_TEST_DOMAIN_ID"]
 else:
-    _DOMAIN, _DOMAIN_LOCK = _take_domain_id()
+    _DOMAIN, _DOMAIN_LOCK = take_domain_id()
     os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
     os.environ["FOUNTAIN_TEST_DOMAIN_ID"] = str(_DOMAIN)
 
@@ -67,7 +53,9 @@ class Process:
         return self.popen.poll() is None
 
     def log(self) -> str:
-        self._log.flush()
+        """Everything the process wrote so far (also after ``stop``)."""
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(errors="replace")
 
     def wait_for_log(self, text: str, timeout: float = 60.0) -> bool:

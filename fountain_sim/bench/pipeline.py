@@ -16,7 +16,6 @@ tests use it to drive the bridge without the engine.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import functools
 import math
 import os
@@ -29,6 +28,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from fountain_sim.ros.domain import take_domain_id
 
 TARGET_ENCODE_MS = 2.0
 TARGET_RATE_HZ = 30.0
@@ -138,20 +139,6 @@ def publish(argv: list[str]) -> int:
 
 
 # ---------------------------------------------------------------------------------------------- benchmark
-def _take_domain_id() -> tuple[int, object]:
-    """A ROS_DOMAIN_ID no test session or other benchmark holds (same lock files as tests/conftest.py)."""
-    lock_dir = Path(tempfile.gettempdir()) / "fountain_sim_domains"
-    lock_dir.mkdir(exist_ok=True)
-    for domain in range(101, 200):
-        handle = open(lock_dir / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return domain, handle
-        except OSError:
-            handle.close()
-    raise RuntimeError("no free ROS_DOMAIN_ID in 101..199")
-
-
 def _time_ms(fn, repeat: int) -> float:
     """Median wall time of ``fn()`` [ms] over ``repeat`` calls (after one warm-up call)."""
     fn()
@@ -261,7 +248,7 @@ def main(argv: list[str]) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     lock = None
     if "ROS_DOMAIN_ID" not in env:
-        domain, lock = _take_domain_id()
+        domain, lock = take_domain_id(range(101, 200))
         env["ROS_DOMAIN_ID"] = str(domain)
     print(f"fountain_bench pipeline: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, "
           f"ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}", flush=True)
