@@ -47,6 +47,8 @@ COLUMNS = ("wall_per_sim_s", "ms_per_step", "mean_dt_ms", "particle_steps_per_s"
            "compression_mean_pct", "compression_worst_pct")
 README_BEGIN = "<!-- speed:begin"
 README_END = "<!-- speed:end -->"
+README_INTRO = ("Each block below was written by the `fountain_bench` command it names; method, the load caveat "
+                "and the hot spots: [docs/speed.md](docs/speed.md).\n")
 
 
 # ------------------------------------------------------------------------------------------ the case
@@ -349,7 +351,11 @@ def update_readme(name: str, lines: list[str], readme: Path = ROOT / "README.md"
     else:
         body = "" if body.strip().startswith("*Not yet generated") else body
         body = (body.rstrip() + "\n\n" if body.strip() else "") + block
-    readme.write_text(text[:head_end] + body + text[e:])
+    if README_INTRO not in body:
+        body = README_INTRO + "\n" + body
+    tmp = readme.with_suffix(".md.tmp")
+    tmp.write_text(text[:head_end] + body + text[e:])
+    tmp.replace(readme)
 
 
 # ------------------------------------------------------------------------------------------ main
