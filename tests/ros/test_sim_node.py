@@ -251,16 +251,18 @@ def test_calls_are_answered_while_the_simulation_steps_flat_out(start_sim, ros):
 
 
 def test_the_simulation_survives_its_viewer_dying(start_sim, spawn, ros, tmp_path):
+    """The bridge is SIGKILLed: the node goes on simulating, publishing stats and answering.
+    (Whether its clouds keep reaching other readers is Fast DDS's part; see test_bridge.py.)"""
     proc = start_sim("-p", "scene:=jet")
-    clouds = ros.collect(PointCloud2, PARTICLES_TOPIC, RELIABLE)
+    stats = ros.collect(SimStats, STATS_TOPIC, RELIABLE)
     bridge = spawn([str(Path(sys.executable).parent / "fountain_bridge"), "--ros-args", "-p",
                     f"rerun:=save:{tmp_path / 'b.rrd'}"], name="fountain_bridge")
     assert bridge.wait_for_log("receiving clouds on", timeout=120), bridge.log()
-    assert ros.spin_until(lambda: len(clouds) >= 2, timeout=60), proc.log()
+    assert ros.spin_until(lambda: len(stats) >= 2, timeout=60), proc.log()
     bridge.signal(signal.SIGKILL)
     bridge.popen.wait(timeout=30)
-    seen = t(clouds[-1].header.stamp)
-    assert ros.spin_until(lambda: t(clouds[-1].header.stamp) > seen + 0.5, timeout=60), proc.log()
+    seen = t(stats[-1].header.stamp)
+    assert ros.spin_until(lambda: t(stats[-1].header.stamp) > seen + 0.5, timeout=60), proc.log()
     assert ros.set_param(NODE, "emitter.rate", "200").successful and proc.alive()
 
 
