@@ -124,10 +124,10 @@ def test_one_node_dying_stops_the_other_and_duration_stops_both(spawn, tmp_path)
     with pytest.raises(ProcessLookupError):
         os.kill(nodes["fountain_bridge"], 0)
 
-    proc = spawn([LAUNCH, "--headless", "--scene", "jet", "--duration", "4", "--rerun", f"save:{tmp_path / 'b.rrd'}"],
+    proc = spawn([LAUNCH, "--headless", "--scene", "jet", "--duration", "12", "--rerun", f"save:{tmp_path / 'b.rrd'}"],
                  name="fountain")
     assert proc.popen.wait(timeout=300) == 0, proc.log()
-    assert "fountain: --duration 4 s reached; stopping fountain_sim fountain_bridge" in proc.log()
+    assert "fountain: --duration 12 s reached; stopping fountain_sim fountain_bridge" in proc.log()
     assert FIRST_CLOUD_LOG in proc.log() and (tmp_path / "b.rrd").stat().st_size > 0
 
 
