@@ -535,6 +535,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fountain_sim: {e}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    except Exception:
+        if rclpy.ok():
+            raise
+        return 0  # stopped (SIGINT/SIGTERM) while starting up
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     try:
