@@ -15,6 +15,11 @@ Rerun layout (z-up, like the simulation):
   ``trails.length`` positions one cloud period apart. PointCloud2 carries no particle identity, so
   the positions are reconstructed backwards along the ballistic path from position, velocity and
   ``trails.gravity``: x(t - s) = x - v s + g s^2 / 2;
+- ``fountain/surface`` Mesh3D, when ``surface``: the water surface (``fountain_sim.surface``: spray
+  clusters left out, colour field splatted on a grid, marching cubes, smooth outward normals) of the
+  newest cloud, for particles 2 x the particle radius apart; cleared when a cloud has no water body.
+  ``fountain/particles`` keeps every particle, so spray stays visible as points (the opaque surface
+  hides the ones inside the water);
 - ``fountain/geometry/<ns>/<id>`` the MarkerArray, static;
 - ``stats/...`` SimStats as time series, ``stats/bridge/...`` this node's own delivery numbers.
 Timelines: ``sim_time`` (the message stamps) and ``step`` (the newest SimStats step; 0 before any).
@@ -25,6 +30,13 @@ headless; prints the URL), ``save:PATH`` an .rrd file, ``connect:URL`` a running
 viewer is reachable it says so, drops clouds (counted) and retries; on reconnecting it sends the
 blueprint and geometry again. If the publisher stops or restarts it waits and goes on.
 SIGINT/SIGTERM: flush the recording (the .rrd footer too), exit 0.
+
+The surface is an effect asked for (``surface:=true``, read-only): off, its module (scikit-image,
+SciPy, numba) is never imported. On, a thread of its own takes the newest cloud's positions at most
+``surface_rate`` times a second and meshes them; clouds that come while it works are simply not
+meshed (never queued), and the logging thread only hands it a reference, so the cloud stream does
+not wait for it. Only that thread runs the surface's numba kernels. Its settings (``surface.iso``,
+...) are the declarations in ``fountain_sim.surface.SURFACE_SETTINGS``, declared only when on.
 """
 from __future__ import annotations
 
@@ -86,6 +98,10 @@ SETTINGS = SettingGroup([
             unit="m/s^2", length=3),
     Setting("max_rate", "float", 60.0, "most clouds logged per second (newer ones replace waiting ones)",
             unit="Hz", minimum=0.1, maximum=1000.0),
+    Setting("surface", "bool", False, "show the water surface (fountain/surface, a mesh) computed on a thread "
+            "of its own; off: costs nothing", live=False),
+    Setting("surface_rate", "float", 5.0, "most surface meshes per second, each from the newest cloud (late ones "
+            "are dropped, not queued)", unit="Hz", minimum=0.1, maximum=60.0),
     Setting("report_period", "float", 10.0, "how often delivery and drops are reported (log line, "
             "~/dropped_frames, stats/bridge)", unit="s", minimum=0.5, maximum=3600.0),
 ])
@@ -96,6 +112,8 @@ STALE_S = 3.0
 PROBE_S = 1.0
 RETRY_S = 2.0
 FALLBACK_RADIUS_M = 0.01
+#: Water surface colour (sRGBA), opaque: Rerun does not sort transparent triangles by depth.
+WATER_RGBA = (150, 195, 240, 255)
 
 #: Viridis at ten evenly spaced points (sRGB); the 256-entry table is interpolated from them.
 _VIRIDIS = np.array([(68, 1, 84), (72, 40, 120), (62, 74, 137), (49, 104, 142), (38, 130, 142),
@@ -354,10 +372,22 @@ class BridgeNode(Node):
     def __init__(self, **kwargs):
         super().__init__(BRIDGE_NODE_NAME, **kwargs)
         given = {name: p.value for name, p in getattr(self, "_parameter_overrides", {}).items()}
-        self.cfg = {s.key: params.from_ros(s, given[s.key]) if s.key in given else s.default for s in SETTINGS}
-        for s in SETTINGS:
+        surface_on = params.from_ros(SETTINGS.get("surface"), given["surface"]) if "surface" in given else False
+        self._surface = None  # the fountain_sim.surface module, imported only when the surface is on
+        self.settings = SETTINGS
+        if surface_on:
+            from .. import surface
+
+            self._surface = surface
+            self.settings = SettingGroup([*SETTINGS, *surface.SURFACE_SETTINGS])
+        self.cfg = {s.key: params.from_ros(s, given[s.key]) if s.key in given else s.default
+                    for s in self.settings}
+        for s in self.settings:
             self.declare_parameter(s.key, params.to_parameter(s, self.cfg[s.key]).value, params.descriptor(s),
                                    ignore_override=True)
+        ignored = sorted(k for k in given if k.startswith("surface.") and k not in self.settings)
+        if ignored:
+            self.get_logger().warning(f"{', '.join(ignored)} ignored: the surface is off (surface:=true turns it on)")
         self.add_on_set_parameters_callback(self._on_set)
         kind, arg = parse_sink(self.cfg["rerun"])
         self.sink = Sink(kind, arg, self.cfg["serve.grpc_port"], self.cfg["serve.web_port"], self.get_logger())
@@ -380,6 +410,11 @@ class BridgeNode(Node):
         self._trails_shown = False
         self._silent = False
         self._warned: set[str] = set()
+        self._surface_job = None  # (positions, stamp) of the newest logged cloud, for the surface thread
+        self._mesh = None  # (SurfaceMesh | None, stamp) made by the surface thread, for the logging thread
+        self._surface_shown = False
+        self.meshes = 0
+        self._mesh_s = 0.0  # wall seconds of the meshes made so far
 
         topic = self.cfg["topic"]
         self._cloud_sub = self.create_subscription(PointCloud2, topic, self._on_cloud, CLOUD_QOS)
@@ -390,16 +425,20 @@ class BridgeNode(Node):
         self.get_logger().info(f"waiting for clouds on {self.resolve_topic_name(topic)}")
         self._thread = threading.Thread(target=self._run, name="rerun-logger", daemon=True)
         self._thread.start()
+        self._surface_thread = None
+        if self._surface is not None:
+            self._surface_thread = threading.Thread(target=self._run_surface, name="surface", daemon=True)
+            self._surface_thread.start()
 
     # ------------------------------------------------------------------ parameters
     def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
         """Coerce and validate against the declared Settings first (``300`` for a double is fine)."""
         checked = []
         for p in parameter_list:
-            if p.name not in SETTINGS:
+            if p.name not in self.settings:
                 checked.append(p)
                 continue
-            setting = SETTINGS.get(p.name)
+            setting = self.settings.get(p.name)
             try:
                 if not setting.live:
                     raise SettingError(p.name, "is read-only", "set it with -p or a --params-file at start")
@@ -414,8 +453,8 @@ class BridgeNode(Node):
     def _on_set(self, parameter_list: list[Parameter]) -> SetParametersResult:
         with self._lock:
             for p in parameter_list:
-                if p.name in SETTINGS:
-                    self.cfg[p.name] = list(p.value) if SETTINGS.get(p.name).kind == "float[]" else p.value
+                if p.name in self.settings:
+                    self.cfg[p.name] = list(p.value) if self.settings.get(p.name).kind == "float[]" else p.value
                     if p.name == "color_by":
                         self._range = None
         return SetParametersResult(successful=True)
@@ -447,17 +486,17 @@ class BridgeNode(Node):
             if self._cloud is not None:
                 self.dropped += 1
             self._cloud = msg
-            self._lock.notify()
+            self._lock.notify_all()  # the logging thread and the surface thread wait on it
 
     def _on_stats(self, msg: SimStats) -> None:
         with self._lock:
             self._stats.append(msg)
-            self._lock.notify()
+            self._lock.notify_all()  # the logging thread and the surface thread wait on it
 
     def _on_markers(self, msg: MarkerArray) -> None:
         with self._lock:
             self._markers = msg
-            self._lock.notify()
+            self._lock.notify_all()  # the logging thread and the surface thread wait on it
 
     # ------------------------------------------------------------------ logging thread
     def _run(self) -> None:
@@ -468,13 +507,14 @@ class BridgeNode(Node):
         while not self._stop.is_set():
             with self._lock:
                 self._lock.wait_for(lambda: self._stop.is_set() or self._cloud is not None or self._stats
-                                    or self._markers is not None, timeout=0.5)
+                                    or self._markers is not None or self._mesh is not None, timeout=0.5)
                 ready = self._cloud is not None and time.monotonic() >= next_log
                 cloud = self._cloud if ready else None
                 if ready:
                     self._cloud = None
                 stats, self._stats = list(self._stats), deque(maxlen=100)
                 markers, self._markers = self._markers, None
+                mesh, self._mesh = self._mesh, None
                 cfg = dict(self.cfg)
             now = time.monotonic()
             try:
@@ -491,6 +531,8 @@ class BridgeNode(Node):
                     self._log_markers(markers)
                 for msg in stats:
                     self._log_stats(msg)
+                if mesh is not None:
+                    self._log_surface(*mesh)
                 if cloud is not None:
                     next_log = now + 1.0 / cfg["max_rate"]
                     self._log_cloud(cloud, cfg)
@@ -533,6 +575,11 @@ class BridgeNode(Node):
                                    f"({(lg - l0) / span:.1f} Hz), dropped {d - d0} ({pct:.1f} %); "
                                    f"total dropped {d}")
         self._pub_dropped.publish(UInt64(data=d))
+        if self._surface is not None:
+            with self._lock:
+                meshes, mesh_s = self.meshes, self._mesh_s
+            self.get_logger().info(f"surface meshes: {meshes} in all, {1e3 * mesh_s / max(meshes, 1):.0f} ms "
+                                   f"each on average")
         if self.sink.connected:
             self.sink.rec.log("stats/bridge/logged_hz", rr.Scalars((lg - l0) / span))
             self.sink.rec.log("stats/bridge/dropped", rr.Scalars(float(d)))
@@ -604,6 +651,10 @@ class BridgeNode(Node):
         radius = cfg["point_radius"] or self._radius or FALLBACK_RADIUS_M
         rec = self.sink.rec
         rec.log("fountain/particles", rr.Points3D(positions, colors=colors, radii=[radius]))
+        if self._surface is not None:
+            with self._lock:  # newest only: a cloud the surface thread had no time for is replaced
+                self._surface_job = (positions, msg.header.stamp)
+                self._lock.notify_all()
         if cfg["trails"] and {"vx", "vy", "vz"} <= set(names) and len(points):
             velocities = np.stack([points["vx"], points["vy"], points["vz"]], axis=1)
             strips = trail_strips(positions, velocities, cfg["trails.count"], cfg["trails.length"], self._period,
@@ -612,6 +663,55 @@ class BridgeNode(Node):
         elif not cfg["trails"] and self._trails_shown:
             rec.log("fountain/trails", rr.Clear(recursive=False))
         self._trails_shown = bool(cfg["trails"])
+
+    def _log_surface(self, mesh, stamp) -> None:
+        """The surface mesh at the time of the cloud it was made from; a Clear when that had no water."""
+        rec = self.sink.rec
+        self._set_time(stamp)
+        if mesh is None:
+            if self._surface_shown:
+                rec.log("fountain/surface", rr.Clear(recursive=False))
+            self._surface_shown = False
+            return
+        rec.log("fountain/surface", rr.Mesh3D(vertex_positions=mesh.vertices, triangle_indices=mesh.triangles,
+                                              vertex_normals=mesh.normals, albedo_factor=WATER_RGBA))
+        self._surface_shown = True
+
+    # ------------------------------------------------------------------ surface thread
+    def _run_surface(self) -> None:
+        """Mesh the newest cloud, at most ``surface_rate`` times a second; the only caller of the
+        surface's numba kernels. A failure is logged once per kind and the thread goes on."""
+        keys = [s.key for s in self._surface.SURFACE_SETTINGS]
+        t0 = time.monotonic()  # load (or compile) the kernels now, not while the first clouds come
+        self._surface.reconstruct_surface(np.indices((4, 4, 4)).reshape(3, -1).T.astype(np.float32), 1.0)
+        self.get_logger().info(f"surface ready (kernels loaded in {time.monotonic() - t0:.1f} s)")
+        next_mesh = time.monotonic()
+        while not self._stop.is_set():
+            self._stop.wait(max(0.0, next_mesh - time.monotonic()))
+            with self._lock:
+                self._lock.wait_for(lambda: self._stop.is_set() or self._surface_job is not None, timeout=0.5)
+                job, self._surface_job = self._surface_job, None
+                cfg, radius = dict(self.cfg), self._radius
+            if job is None or self._stop.is_set():
+                continue
+            if radius is None:
+                self._warn_once("surface radius", "no particle size on the geometry topic yet: the surface "
+                                "waits for it (the spacing is 2 x the particle radius)")
+                continue
+            positions, stamp = job
+            t0 = time.monotonic()
+            next_mesh = t0 + 1.0 / cfg["surface_rate"]
+            try:
+                settings = self._surface.SurfaceSettings.from_values({k: cfg[k] for k in keys})
+                mesh = self._surface.reconstruct_surface(positions, 2.0 * radius, settings)
+            except Exception as e:  # e.g. a grid too large for the memory: say so, keep the points going
+                self._warn_once("surface " + type(e).__name__ + str(e)[:80], f"no surface: {e}")
+                continue
+            with self._lock:
+                self._mesh = (mesh, stamp)  # replaces one the logging thread has not taken yet
+                self.meshes += 1
+                self._mesh_s += time.monotonic() - t0
+                self._lock.notify_all()
 
     def _color_range(self, values: np.ndarray, fixed: list[float]) -> tuple[float, float]:
         """The fixed range, or the 2nd..98th percentile of (a sample of) ``values``, smoothed over clouds."""
@@ -642,9 +742,12 @@ class BridgeNode(Node):
         with self._lock:
             self._lock.notify_all()
         self._thread.join(timeout=10.0)
+        if self._surface_thread is not None:
+            self._surface_thread.join(timeout=10.0)
         with self._lock:
             r, lg, d = self.received, self.logged, self.dropped
-        self.get_logger().info(f"stopping: clouds received {r}, logged {lg}, dropped {d}")
+        meshes = f", surface meshes {self.meshes}" if self._surface is not None else ""
+        self.get_logger().info(f"stopping: clouds received {r}, logged {lg}, dropped {d}{meshes}")
         self.sink.close()
 
 
