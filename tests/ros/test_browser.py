@@ -1,10 +1,12 @@
 """A real browser on the served web viewer: ``fountain_bridge`` with ``rerun:=serve`` starts the Rerun
 server on 127.0.0.1, headless Chromium (Debian's ``chromium``, driven by Playwright; installed by
 ``launch_scripts/install_browser`` if missing) opens the printed URL, and the screenshot must show
-the fountain's points in the 3D view in the colormap's colours.
+the fountain's points in the 3D view in the colormap's colours; with ``surface:=true`` on the real
+fountain (``fountain_sim`` node), the water surface in its own colour too.
 
-Requests to anything but 127.0.0.1 are blocked in the page. The screenshot is saved in the test's
-tmp dir, and also as ``docs/images/web_viewer.png`` when FOUNTAIN_SAVE_SCREENSHOTS=1.
+Requests to anything but 127.0.0.1 are blocked in the page. The screenshots are saved in the test's
+tmp dir, and also as ``docs/images/web_viewer.png`` and ``docs/images/fountain_surface.png`` when
+FOUNTAIN_SAVE_SCREENSHOTS=1.
 """
 from __future__ import annotations
 
@@ -19,9 +21,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from fountain_sim.ros.bridge_node import COLORMAP
+from fountain_sim.ros.bridge_node import COLORMAP, WATER_RGBA
 
 from .conftest import free_port, listening
+from .test_bridge import start_sim  # noqa: F401 (a fixture)
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM_FLAGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
@@ -53,19 +56,26 @@ def colormap_pixels(image: np.ndarray, tolerance: float = 18.0) -> np.ndarray:
     return best.reshape(image.shape[:2])
 
 
-def test_web_viewer_shows_the_fountain_points(chromium, start_bridge, start_publisher, tmp_path):
+def water_pixels(image: np.ndarray) -> np.ndarray:
+    """Mask of the pixels in the surface's colour, however lit: shading scales the albedo, which keeps
+    hue and saturation. No colormap colour qualifies (viridis is saturated), nor any grey."""
+    def hue_saturation(rgb):
+        rgb = rgb.astype(np.float32)
+        hi, lo = rgb.max(axis=-1), rgb.min(axis=-1)
+        r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+        hue = np.degrees(np.arctan2(np.sqrt(3.0) * (g - b), 2.0 * r - g - b)) % 360.0
+        return hue, (hi - lo) / np.maximum(hi, 1.0), hi
+
+    water_hue, water_saturation, _ = hue_saturation(np.array(WATER_RGBA[:3]))
+    hue, saturation, value = hue_saturation(image[..., :3])
+    return (abs(hue - water_hue) < 12.0) & (abs(saturation - water_saturation) < 0.1) & (value > 60)
+
+
+def browse(chromium: str, url: str, shot: Path, looks_right, timeout_s: float = 150.0) -> list[str]:
+    """Open ``url`` in headless Chromium (nothing but 127.0.0.1 reachable) and screenshot the page into
+    ``shot`` every 3 s until ``looks_right(image)`` or ``timeout_s``; returns the blocked requests."""
     from playwright.sync_api import sync_playwright
 
-    grpc_port, web_port = free_port(), free_port()
-    bridge = start_bridge("-p", "rerun:=serve", "-p", f"serve.grpc_port:={grpc_port}",
-                          "-p", f"serve.web_port:={web_port}")
-    start_publisher(5000, rate=5.0)  # light enough for a software-rendered viewer on a busy machine
-    assert bridge.wait_for_log("web viewer: http://127.0.0.1:", timeout=60), bridge.log()
-    url = re.search(r"web viewer: (\S+)", bridge.log()).group(1)
-    assert urllib.parse.urlsplit(url).hostname == "127.0.0.1"
-    assert bridge.wait_for_log("receiving clouds", timeout=60), bridge.log()
-
-    shot = tmp_path / "web_viewer.png"
     blocked: list[str] = []
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=chromium, args=CHROMIUM_FLAGS)
@@ -82,30 +92,80 @@ def test_web_viewer_shows_the_fountain_points(chromium, start_bridge, start_publ
 
             page.route("**/*", only_local)
             page.goto(url)
-            deadline = time.monotonic() + 150  # the wasm viewer and the software rasteriser take a while
-            found = np.array([])
+            deadline = time.monotonic() + timeout_s  # the wasm viewer and the software rasteriser take a while
             while time.monotonic() < deadline:
                 time.sleep(3)
                 page.screenshot(path=str(shot), timeout=90_000)
-                image = np.asarray(Image.open(shot).convert("RGB"))
-                view = image[:, : int(0.55 * image.shape[1])]  # the 3D view is the left 3/5 of the viewport
-                levels = colormap_pixels(view)
-                found = levels[levels >= 0]
-                if len(found) > 1500 and (found < 100).sum() > 200 and (found > 155).sum() > 200:
+                if looks_right(np.asarray(Image.open(shot).convert("RGB"))):
                     break
         finally:
             browser.close()
-
     if os.environ.get("FOUNTAIN_SAVE_SCREENSHOTS") == "1":
         (ROOT / "docs" / "images").mkdir(parents=True, exist_ok=True)
-        (ROOT / "docs" / "images" / "web_viewer.png").write_bytes(shot.read_bytes())
+        (ROOT / "docs" / "images" / shot.name).write_bytes(shot.read_bytes())
+    return blocked
+
+
+def served(start_bridge, *ros_args: str):
+    """fountain_bridge serving the web viewer on free ports: (bridge, url, grpc_port, web_port)."""
+    grpc_port, web_port = free_port(), free_port()
+    bridge = start_bridge("-p", "rerun:=serve", "-p", f"serve.grpc_port:={grpc_port}",
+                          "-p", f"serve.web_port:={web_port}", *ros_args)
+    assert bridge.wait_for_log("web viewer: http://127.0.0.1:", timeout=60), bridge.log()
+    url = re.search(r"web viewer: (\S+)", bridge.log()).group(1)
+    assert urllib.parse.urlsplit(url).hostname == "127.0.0.1"
+    return bridge, url, grpc_port, web_port
+
+
+def view_of(image: np.ndarray) -> np.ndarray:
+    return image[:, : int(0.55 * image.shape[1])]  # the 3D view is the left 3/5 of the viewport
+
+
+def test_web_viewer_shows_the_fountain_points(chromium, start_bridge, start_publisher, tmp_path):
+    bridge, url, grpc_port, web_port = served(start_bridge)
+    start_publisher(5000, rate=5.0)  # light enough for a software-rendered viewer on a busy machine
+    assert bridge.wait_for_log("receiving clouds", timeout=60), bridge.log()
+
+    shot = tmp_path / "web_viewer.png"
+    found = np.array([])
+
+    def points_drawn(image):
+        nonlocal found
+        levels = colormap_pixels(view_of(image))
+        found = levels[levels >= 0]
+        return len(found) > 1500 and (found < 100).sum() > 200 and (found > 155).sum() > 200
+
+    blocked = browse(chromium, url, shot, points_drawn)
     # The points are drawn in the map's colours, slow (dark) and fast (bright) ones both.
     assert len(found) > 1500, f"{len(found)} colormap pixels in the 3D view; screenshot {shot}"
     assert (found < 100).sum() > 200 and (found > 155).sum() > 200, f"levels {np.bincount(found // 32)}; {shot}"
+    assert water_pixels(view_of(np.asarray(Image.open(shot).convert("RGB")))).sum() < 200  # no surface asked
 
     assert bridge.stop() == 0, bridge.log_path.read_text()
     deadline = time.monotonic() + 10
     while listening(web_port) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not listening(web_port) and not listening(grpc_port)  # the served viewer went with the bridge
+    print("requests blocked (not 127.0.0.1):", sorted(set(blocked)))
+
+
+def test_web_viewer_shows_the_water_surface_of_the_real_fountain(chromium, start_sim, start_bridge, tmp_path):
+    start_sim()
+    bridge, url, _, _ = served(start_bridge, "-p", "surface:=true", "-p", "surface_rate:=2.0",
+                               "-p", "max_rate:=5.0")  # light enough for the software rasteriser
+    assert bridge.wait_for_log("receiving clouds", timeout=60), bridge.log()
+
+    shot = tmp_path / "fountain_surface.png"
+    water, points = 0, 0
+
+    def surface_drawn(image):
+        nonlocal water, points
+        view = view_of(image)
+        water, points = int(water_pixels(view).sum()), int((colormap_pixels(view) >= 0).sum())
+        return water > 5000 and points > 600  # the jet is up: the fountain, not just the basin
+
+    blocked = browse(chromium, url, shot, surface_drawn, timeout_s=180)
+    assert water > 5000, f"{water} water-coloured pixels in the 3D view; screenshot {shot}"
+    assert points > 600, f"{points} colormap pixels (the spray) in the 3D view; screenshot {shot}"
+    assert bridge.stop() == 0, bridge.log_path.read_text()
     print("requests blocked (not 127.0.0.1):", sorted(set(blocked)))
