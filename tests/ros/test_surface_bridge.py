@@ -16,13 +16,14 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from fountain_sim.bench.pipeline import GEOMETRY, PARTICLE_RADIUS_M
-from fountain_sim.ros import GEOMETRY_TOPIC, PARTICLES_TOPIC, pointcloud
+from fountain_sim.ros import FIRST_CLOUD_LOG, GEOMETRY_TOPIC, PARTICLES_TOPIC, pointcloud
 from fountain_sim.ros.sim_node import GEOMETRY_QOS, PARTICLES_QOS, geometry_markers, stamp
 from fountain_sim.surface import SURFACE_SETTINGS
 
 from .test_bridge import column, final_counts, recording, wait_for_match
 
 BRIDGE = "/fountain_bridge"
+LAUNCH = str(Path(__file__).resolve().parents[2] / "launch_scripts" / "fountain")
 SPACING_M = 2.0 * PARTICLE_RADIUS_M
 BLOCK = (20, 20, 10)  # particles per axis
 SPRAY = np.array([[0.1, 0.1, 1.0], [0.3, -0.2, 1.2], [-0.2, 0.3, 0.9]])
@@ -124,3 +125,18 @@ def test_a_bad_surface_setting_is_refused_at_start(start_bridge):
     bridge = start_bridge("-p", "surface:=true", "-p", "surface.resolution:=9.0", wait=False)
     assert bridge.popen.wait(timeout=60) == 2
     assert "surface.resolution" in bridge.log() and "[0.5, 4]" in bridge.log(), bridge.log()
+
+
+def test_launch_surface_flag_shows_the_real_fountain_water(spawn, rerun_env, tmp_path):
+    """``launch_scripts/fountain --surface``: the real simulation's basin water reaches the recording."""
+    rrd = tmp_path / "launch.rrd"
+    proc = spawn([LAUNCH, "--headless", "--surface", "--rerun", f"save:{rrd}"], name="fountain", env=rerun_env)
+    assert proc.wait_for_log(FIRST_CLOUD_LOG, timeout=300), proc.log()
+    assert proc.wait_for_log("surface ready", timeout=60) and proc.wait_for_log("receiving clouds", timeout=60), \
+        proc.log()
+    time.sleep(4.0)  # a few meshes at the default surface_rate
+    assert proc.stop(timeout=30) == 0, proc.log_path.read_text()
+    vertices = column(recording(rrd)["/fountain/surface"], "Mesh3D:vertex_positions")
+    assert vertices and min(len(v) for v in vertices) > 100, proc.log_path.read_text()
+    low = np.asarray(vertices[-1])[:, 2].min()
+    assert -0.05 < low < 0.1  # the basin water's bottom, on the floor of the basin
