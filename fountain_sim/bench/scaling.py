@@ -66,6 +66,7 @@ def one_size(n_side: int, solver: str, steps: int, warmup: int, threads: int) ->
     st = sim.stats()
     stage_ms = {k: 1e3 * float(np.median([s.get(k, 0.0) for s in stages])) for k in stages[-1]}
     return {"fluid": st["alive"], "boundary": st["boundary_particles"], "ms_per_step": 1e3 * float(np.median(walls)),
+            "ms_min": 1e3 * float(np.min(walls)),
             "iterations": float(np.mean(iters)), "stage_ms": stage_ms, "build_s": build_s,
             "rss_warm_mb": rss_warm, "rss_end_mb": rss_end, "peak_rss_mb": peak}
 
@@ -132,8 +133,8 @@ def main(argv: list[str]) -> int:
         args.sizes, args.steps, args.warmup, args.memory_seconds = [1000, 3000], 3, 1, 0.25
     warm_s = 0.1 if args.quick else 1.0
     print(f"fountain_bench scaling: {args.solver}, peer dam break rescaled, {args.threads} threads; {load_line()}")
-    head = (f"{'fluid':>8} {'boundary':>8} {'ms/step':>8} {'us/particle':>11} {'iters':>5} {'peak MiB':>8}  "
-            "stages ms")
+    head = (f"{'fluid':>8} {'boundary':>8} {'ms/step':>8} {'min ms':>8} {'us/particle':>11} {'iters':>5} "
+            f"{'peak MiB':>8}  stages ms (median)")
     print(head)
     rows = []
     for size in args.sizes:
@@ -141,13 +142,16 @@ def main(argv: list[str]) -> int:
         r = _child(["size", str(n_side), args.solver, str(args.steps), str(args.warmup), str(args.threads)])
         rows.append(r)
         stages = ", ".join(f"{k} {v:.1f}" for k, v in r["stage_ms"].items() if v >= 0.05)
-        print(f"{r['fluid']:>8} {r['boundary']:>8} {r['ms_per_step']:>8.1f} {1e3 * r['ms_per_step'] / r['fluid']:>11.2f} "
+        print(f"{r['fluid']:>8} {r['boundary']:>8} {r['ms_per_step']:>8.1f} {r['ms_min']:>8.1f} "
+              f"{1e3 * r['ms_per_step'] / r['fluid']:>11.2f} "
               f"{r['iterations']:>5.1f} {r['peak_rss_mb']:>8.0f}  {stages}")
     exponent = fit_exponent([r["fluid"] for r in rows], [r["ms_per_step"] for r in rows])
     biggest = max(rows, key=lambda r: r["fluid"])
     with_walls = fit_exponent([r["fluid"] + r["boundary"] for r in rows], [r["ms_per_step"] for r in rows])
+    of_min = fit_exponent([r["fluid"] for r in rows], [r["ms_min"] for r in rows])
     print(f"fitted exponent: ms/step ~ N^{exponent:.3f} over {rows[0]['fluid']}..{biggest['fluid']} fluid particles "
-          f"(~ (fluid + boundary)^{with_walls:.3f}: walls grow as N^(2/3) and cost in the density pass)")
+          f"(fastest step of each size: N^{of_min:.3f}, less disturbed by other load; median against fluid + "
+          f"boundary particles: ^{with_walls:.3f}, walls grow as N^(2/3))")
     print(f"peak RSS at {biggest['fluid']} particles: {biggest['peak_rss_mb']:.0f} MiB "
           f"(resident after warm-up {biggest['rss_warm_mb']:.0f}, after the timed steps {biggest['rss_end_mb']:.0f})")
     mem = _child(["memory", str(warm_s), str(args.memory_seconds), str(args.threads)])
@@ -160,11 +164,12 @@ def main(argv: list[str]) -> int:
     if args.readme:
         cmd = ("fountain_bench scaling " + " ".join(argv)).strip()
         lines = [f"**Growth and memory** (`{cmd}`; {args.solver}, {args.threads} threads; {load_line()} at the end):", "",
-                 "| fluid particles | boundary particles | ms/step | µs/particle-step | peak RSS MiB |", "|---|---|---|---|---|"]
-        lines += [f"| {r['fluid']} | {r['boundary']} | {r['ms_per_step']:.1f} | {1e3 * r['ms_per_step'] / r['fluid']:.2f} | "
-                  f"{r['peak_rss_mb']:.0f} |" for r in rows]
-        lines += ["", f"- fitted exponent: ms/step ~ N^{exponent:.3f} in fluid particles "
-                  f"(~ (fluid + boundary)^{with_walls:.3f})",
+                 "| fluid particles | boundary particles | ms/step (median) | fastest step ms | µs/particle-step | "
+                 "peak RSS MiB |", "|---|---|---|---|---|---|"]
+        lines += [f"| {r['fluid']} | {r['boundary']} | {r['ms_per_step']:.1f} | {r['ms_min']:.1f} | "
+                  f"{1e3 * r['ms_per_step'] / r['fluid']:.2f} | {r['peak_rss_mb']:.0f} |" for r in rows]
+        lines += ["", f"- fitted exponent: ms/step ~ N^{exponent:.3f} in fluid particles (fastest steps: "
+                  f"N^{of_min:.3f}; median against fluid + boundary: ^{with_walls:.3f})",
                   f"- peak RSS at {biggest['fluid']} particles: {biggest['peak_rss_mb']:.0f} MiB", f"- {steady}"]
         update_readme("scaling", lines)
     return 0
