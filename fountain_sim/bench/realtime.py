@@ -11,18 +11,15 @@ wall time (the node paces itself to 1.0 exactly when it keeps up) and clouds arr
 Start-up. With the compile cache warm (a first launch warms it), the wall time from launching the
 node to the first cloud arriving on ``/fountain/particles``.
 
-ROS: discovery on localhost only, and a ROS_DOMAIN_ID of its own, locked as the tests lock theirs.
+ROS: discovery on localhost only, and a ROS_DOMAIN_ID of its own (``fountain_sim.ros.domain``).
 """
 from __future__ import annotations
 
 import argparse
-import fcntl
-import math
 import os
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -30,27 +27,13 @@ from pathlib import Path
 import yaml
 
 from fountain_sim.bench.peers import ROOT, load_line, update_readme, with_solver
+from fountain_sim.ros.domain import take_domain_id
 
 WORK = ROOT / "build" / "realtime"
 #: steady count of emitted particles (rate 300/s x lifetime 4 s) and how long it takes to get there
 EMITTER_LIFETIME_S = 4.0
 HOLD_FACTOR = 0.98
 HOLD_CLOUD_HZ = 29.0
-
-
-def take_domain_id() -> tuple[int, object]:
-    """The first ROS_DOMAIN_ID in 1..100 whose lock file (shared with the test sessions) is free."""
-    lock_dir = Path(tempfile.gettempdir()) / "fountain_sim_domains"
-    lock_dir.mkdir(exist_ok=True)
-    for domain in range(1, 101):
-        handle = open(lock_dir / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError("no free ROS_DOMAIN_ID in 1..100")
 
 
 def fountain_with(count: int, solver: str | None = None) -> tuple[Path, int]:
