@@ -239,7 +239,7 @@ def mesh_field(field: np.ndarray, level: float, active: np.ndarray | None = None
     return vertices, triangles, normals
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _splat(points, origin, cell, radius, field, active, block):
     """field[i,j,k] += (1 - r^2/R^2)^3 for every grid point within R of each particle (Zhu & Bridson 2005);
     marks active[b] for every marching-cubes block holding a cube with a corner in some particle's support."""
@@ -317,7 +317,7 @@ def _march_blocks(field: np.ndarray, active: np.ndarray, level: float, nudge: fl
     return keys, np.concatenate(triangles), inner
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _copy_block(field, i0, j0, k0, level, nudge, out, crossing):
     """Copy field[i0:, j0:, k0:] into ``out`` with values near the level nudged (``_nudge``), and mark in
     ``crossing`` the cubes with corners on both sides of the level: True at both their lower and upper
@@ -344,7 +344,7 @@ def _copy_block(field, i0, j0, k0, level, nudge, out, crossing):
     return found
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _place_vertices(keys, field, level, nudge, inner):
     """Grid-index positions (V,3) of the vertices with ``keys`` (see ``_march_blocks``) and their unit
     outward normals -grad(phi). An edge vertex is placed by linear interpolation of the field along its
@@ -371,7 +371,7 @@ def _place_vertices(keys, field, level, nudge, inner):
     return positions, normals
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _outward_normal(field, at, out):
     """out = -grad(field) / |grad(field)| at grid-index point ``at``, trilinear in the corner gradients."""
     i0 = min(int(math.floor(at[0])), field.shape[0] - 2)
