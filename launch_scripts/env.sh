@@ -35,6 +35,9 @@ _fountain_prepend LD_LIBRARY_PATH "$_fountain_prefix/lib"
 export _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# Readers of /fountain/particles use UDP loopback, not shared memory: a SIGKILLed reader would otherwise
+# stall cloud delivery to every other reader for minutes (why: fountain_sim/config/fastdds.xml).
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_fountain_root/fountain_sim/config/fastdds.xml}"
 export FOUNTAIN_ROOT="$_fountain_root"
 
 unset _d _fountain_venv _fountain_prefix _fountain_py

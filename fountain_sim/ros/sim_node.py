@@ -16,6 +16,8 @@ matches both reliable readers (RViz2's default) and best-effort ones (sensor-dat
 - ``/fountain/particles`` sensor_msgs/PointCloud2 at ``publish_rate`` when the state changed (once a
   second when it did not, e.g. paused, for late joiners), VOLATILE, KEEP_LAST 1 (only the newest
   cloud matters). Layout: ``pointcloud.FIELDS``, stamp = simulation time, frame ``frame_id``.
+  Its readers listen on UDP loopback, not shared memory (``fountain_sim/config/fastdds.xml``, set by
+  ``launch_scripts/env.sh``): through shared memory a SIGKILLed reader stalls the clouds to all others.
 - ``/fountain/stats`` fountain_msgs/SimStats at ``stats_rate``, VOLATILE, KEEP_LAST 10.
 - ``/clock`` rosgraph_msgs/Clock with each cloud period, when ``publish_clock``; VOLATILE, KEEP_LAST 1.
 - ``/fountain/geometry`` visualization_msgs/MarkerArray, TRANSIENT_LOCAL, KEEP_LAST 1: published once
