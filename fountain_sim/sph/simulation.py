@@ -22,6 +22,7 @@ from .boundary import (BoundaryParticles, Lattice, basin_fluid, box_fluid, clamp
 from .density import NeighbourLists
 from .effects import EFFECTS
 from .emitters import FountainEmitter
+from .guard import StepGuard
 from .grid import UniformGrid, choose_reach
 from .kernels import KERNELS, lattice_density_sum
 from .scene import Scene, SceneError
@@ -114,6 +115,7 @@ class Simulation:
         self.recycled = 0
         self.clamp_count = 0
         self.rollbacks = 0
+        self.guard = StepGuard(self)  # rolls back and retries blown-up steps (guard.py, issue 6)
         self.step_wall_s = 0.0
         self.calls: dict[str, int] = {"grid": 0, "density": 0, "pressure": 0,
                                       **{e.name: 0 for e in self.effects}}
@@ -280,13 +282,14 @@ class Simulation:
 
     # ------------------------------------------------------------------ public API
     def step(self) -> float:
-        """One time step; returns dt [s]."""
+        """One time step, under the step guard (guard.py); returns dt [s], or 0.0 while paused."""
         t0 = time.perf_counter()
         self.stage_s = {}
-        dt = self.solver.step()
-        self.time += dt
-        self.dt = dt
-        self.step_index += 1
+        dt = self.guard.step()
+        if dt > 0.0:
+            self.time += dt
+            self.dt = dt
+            self.step_index += 1
         self.step_wall_s = time.perf_counter() - t0
         return dt
 
@@ -300,11 +303,13 @@ class Simulation:
         try:
             while end - self.time > 1e-12 * max(1.0, abs(end)):
                 self._dt_limit = end - self.time
-                self.step()
+                if self.step() == 0.0:  # paused by the step guard
+                    break
                 steps += 1
         finally:
             self._dt_limit = math.inf
-        self.time = max(self.time, end) if steps else self.time
+        if steps and self.guard.paused_reason is None:
+            self.time = max(self.time, end)
         return steps
 
     @property
@@ -385,6 +390,8 @@ class Simulation:
             "calls": dict(self.calls),
             "clamp_count": self.clamp_count,
             "rollbacks": self.rollbacks,
+            "paused": self.guard.paused_reason is not None,
+            "paused_reason": self.guard.paused_reason,
             "wall_collisions": self.wall_collisions,
             "boundary_particles": 0 if self.walls is None else int(self.walls.n),
             "neighbour_grid": self.grid is not None,
