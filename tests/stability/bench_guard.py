@@ -12,7 +12,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fountain_sim.sph import Scene, Simulation  # noqa: E402
-from fountain_sim.sph.guard import Snapshot, StepGuard  # noqa: E402
+from fountain_sim.sph.guard import Snapshot  # noqa: E402
 
 
 def per_step_ms(fn, count: int) -> float:
@@ -25,7 +25,7 @@ def per_step_ms(fn, count: int) -> float:
 def main(steps: int = 100) -> None:
     for name in ("fountain", "dam_break", "hydrostatic_tank"):
         sim = Simulation(Scene.load(name))
-        guard = getattr(sim, "guard", None) or StepGuard(sim)
+        guard = sim.guard
         sim.advance(0.02)
         # alternate, twice each, so a change in machine load shows as a spread, not as a difference
         plain = [per_step_ms(sim.solver.step, steps), 0.0]

@@ -25,10 +25,7 @@ def make(scene: str | Scene, solver: str = "wcsph", seed: int = 0, **overrides) 
                 data[section].pop(sub, None)
         data["solver"] = solver
         base = Scene.from_dict(data, source=base.name)
-    sim = Simulation(base.with_overrides(overrides) if overrides else base, seed=seed)
-    if not hasattr(sim, "guard"):
-        _wire_guard(sim)
-    return sim
+    return Simulation(base.with_overrides(overrides) if overrides else base, seed=seed)
 
 
 def run(sim: Simulation, seconds: float, inv: Invariants | None, max_steps: int = 200_000) -> int:
@@ -48,49 +45,3 @@ def run(sim: Simulation, seconds: float, inv: Invariants | None, max_steps: int 
 def rows_by_id(sim: Simulation) -> np.ndarray:
     """Row order that sorts the alive particles by id (rows move every step, ids do not)."""
     return np.argsort(sim.state.id, kind="stable")
-
-
-def _wire_guard(sim: Simulation) -> None:  # TEMPORARY: until Simulation.step calls the guard itself
-    """Give ``sim`` the step and advance that the proposed simulation.py patch gives every Simulation."""
-    import math
-    import time
-    import types
-
-    from fountain_sim.sph.guard import StepGuard
-    from fountain_sim.settings import SettingError
-
-    sim.guard = StepGuard(sim)
-    plain_stats = sim.stats
-
-    def step(self):
-        t0 = time.perf_counter()
-        self.stage_s = {}
-        dt = self.guard.step()
-        if dt > 0.0:
-            self.time += dt
-            self.dt = dt
-            self.step_index += 1
-        self.step_wall_s = time.perf_counter() - t0
-        return dt
-
-    def advance(self, seconds):
-        seconds = float(seconds)
-        if not math.isfinite(seconds) or seconds < 0:
-            raise SettingError("seconds", f"must be finite and >= 0, got {seconds}", ">= 0")
-        end = self.time + seconds
-        steps = 0
-        try:
-            while end - self.time > 1e-12 * max(1.0, abs(end)):
-                self._dt_limit = end - self.time
-                if self.step() == 0.0:
-                    break
-                steps += 1
-        finally:
-            self._dt_limit = math.inf
-        if steps and self.guard.paused_reason is None:
-            self.time = max(self.time, end)
-        return steps
-
-    sim.step = types.MethodType(step, sim)
-    sim.advance = types.MethodType(advance, sim)
-    sim.stats = lambda: {**plain_stats(), **sim.guard.stats()}

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from stability_cases import make, rows_by_id
-from fountain_sim.sph import effects
+from fountain_sim.sph import Scene, effects
 from fountain_sim.sph.guard import Snapshot, scan_state
 
 
@@ -36,24 +36,26 @@ class NanOnce(effects.Effect):
 
 
 class UnstableAbove(effects.Effect):
-    """Kicks every particle to 1 km/s when dt exceeds ``DT_CRIT`` [s] (from step 3 on)."""
+    """Kicks a particle to 1 km/s when dt exceeds ``DT_CRIT`` [s] (from step ``FROM`` on). Used in the
+    wall-less jet scene: the walls' no-tunnelling guard would undo the kick (it looks back dt v)."""
 
     name = "test_unstable"
     DT_CRIT = 1e-4
+    FROM = 10
 
     def after_integration(self, dt):
-        if self.sim.step_index >= 3 and dt > self.DT_CRIT:
-            self.sim.pool.arrays["velocity"][: self.sim.pool.n] *= 1e4
+        if self.sim.step_index >= self.FROM and dt > self.DT_CRIT and self.sim.pool.n:
+            self.sim.pool.arrays["velocity"][0] = (0.0, 0.0, 1e3)
 
 
 @pytest.fixture
 def faulty(monkeypatch):
-    def build(effect, solver="wcsph"):
+    def build(effect, scene="fountain"):
         monkeypatch.setitem(effects.EFFECTS, effect.name, effect)
         import fountain_sim.sph.scene as scene_module
         monkeypatch.setitem(scene_module.EFFECTS, effect.name, effect)
-        plain = make("fountain", solver).scene.effects
-        return make("fountain", solver, **{"fluid.spacing": 0.05, "effects": plain + [effect.name]})
+        base = Scene.load(scene)
+        return make(base, base.solver, **{"fluid.spacing": 0.05, "effects": base.effects + [effect.name]})
     return build
 
 
@@ -108,12 +110,13 @@ def test_a_transient_nan_is_rolled_back_and_retried(faulty, caplog):
 def test_a_dt_dependent_blow_up_is_stepped_under(faulty):
     """Retries halve dt until the step is stable; the guard then lets dt grow back gradually, so the
     blow-up costs a rollback now and then, never a pause."""
-    sim = faulty(UnstableAbove)
-    taken = [sim.step() for _ in range(60)]
+    sim = faulty(UnstableAbove, scene="jet")
+    taken = [sim.step() for _ in range(80)]
     stats = sim.stats()
     assert not stats["paused"], stats["paused_reason"]
-    assert 1 <= stats["rollbacks"] < 60
-    assert max(taken[3:]) <= UnstableAbove.DT_CRIT
+    assert 1 <= stats["rollbacks"] < 40
+    assert max(taken[:UnstableAbove.FROM]) > UnstableAbove.DT_CRIT
+    assert max(taken[UnstableAbove.FROM:]) <= UnstableAbove.DT_CRIT
     assert stats["max_speed"] < 100.0
 
 
@@ -142,3 +145,18 @@ def test_a_persistent_fault_pauses_with_the_reason_and_the_last_good_state(fault
     sim.effects[-1].fired[0] = 10 ** 6  # the fault is gone
     sim.guard.resume()
     assert sim.step() > 0.0 and not sim.stats()["paused"]
+
+
+def test_the_simulation_steps_under_its_guard_and_reset_clears_a_pause(faulty):
+    NanOnce.TIMES[0] = 1000
+    try:
+        sim = faulty(NanOnce)
+        assert sim.advance(1.0) == NanOnce.AT  # advance stops at the pause, time stays where it paused
+        stats = sim.stats()
+        assert stats["paused"] and stats["paused_reason"] and stats["step"] == NanOnce.AT
+        assert stats["time"] < 1.0
+    finally:
+        NanOnce.TIMES[0] = 1
+    sim.reset()
+    stats = sim.stats()
+    assert not stats["paused"] and stats["paused_reason"] is None and stats["rollbacks"] == 0
