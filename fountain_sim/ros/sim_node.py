@@ -411,6 +411,7 @@ class SimNode(params.SettingParameters, Node):
             self._next_cloud = self._next_stats = time.monotonic()
             self._first_cloud = True
             self._behind_log = 0.0
+            self._guard_paused = False
             while not self._stop.is_set():
                 self._wake.clear()
                 self._drain()
@@ -436,7 +437,14 @@ class SimNode(params.SettingParameters, Node):
         sim = self._sim
         while self._owed > 0.0 and self._commands.empty() and not self._stop.is_set():
             before = sim.time
-            sim.step()
+            if sim.step() == 0.0:  # the engine's step guard paused it: say why once, stop stepping
+                self._owed = 0.0
+                if not self._guard_paused:
+                    self._guard_paused = True
+                    self.get_logger().error(f"simulation {sim.stats()['paused_reason']}; "
+                                            "call ~/reset or ~/load_scene to go on")
+                return
+            self._guard_paused = False
             self._owed -= sim.time - before
             self._version += 1
             if time.monotonic() >= self._next_cloud:
