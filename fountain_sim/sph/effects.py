@@ -38,6 +38,10 @@ class Effect:
     def after_integration(self, dt: float) -> None:
         """Act on the integrated positions/velocities (collisions)."""
 
+    def max_dt(self) -> float:
+        """The largest time step [s] this effect stays stable at (``choose_dt`` takes the minimum)."""
+        return math.inf
+
 
 # ---------------------------------------------------------------------------------------- gravity
 @njit(cache=True, parallel=True)
@@ -93,6 +97,12 @@ class Viscosity(Effect):
     needs_neighbours = True
     SETTINGS = (Setting("fluid.viscosity", "float", 1e-3, "kinematic viscosity nu of the Laplacian term",
                         unit="m^2/s", minimum=0.0, maximum=10.0),)
+
+    def max_dt(self) -> float:
+        """Explicit viscosity is stable for dt <= 0.125 h^2 / nu (Morris et al. 1997, eq. 36), with h the
+        smoothing length (the particle spacing here); beyond it the term pumps energy in."""
+        nu = self.sim.values["fluid.viscosity"]
+        return 0.125 * self.sim.spacing ** 2 / nu if nu > 0.0 else math.inf
 
     def accelerate(self) -> None:
         sim = self.sim

@@ -321,7 +321,7 @@ def _items(val: Any, section: str, types: dict) -> list[dict]:
         if not isinstance(item, dict):
             raise SceneError(where, f"expected a mapping, got {type(item).__name__}", "{type: ..., ...}")
         kind = item.get("type")
-        if kind not in types:
+        if not isinstance(kind, str) or kind not in types:
             raise SceneError(f"{where}.type", f"unknown type {kind!r}{suggestion(str(kind), types)}",
                              " | ".join(types))
         required, optional = types[kind]

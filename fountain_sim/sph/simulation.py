@@ -230,7 +230,8 @@ class Simulation:
 
     def choose_dt(self, sound_speed: float) -> float:
         """dt = min(dt_max, cfl * spacing / (c + max speed), 0.25 sqrt(spacing / max |a|))
-        (Monaghan 1992 sec. 10.3), and never past the end of an ``advance``."""
+        (Monaghan 1992 sec. 10.3), each effect's own stability limit (``Effect.max_dt``), and never
+        past the end of an ``advance``."""
         v, st = self.values, self.pool
         dt = v["time.dt_max"]
         vmax = _max_norm(st.arrays["velocity"], st.n)
@@ -239,6 +240,8 @@ class Simulation:
             dt = min(dt, v["time.cfl"] * self.spacing / (sound_speed + vmax))
         if amax > 0.0:
             dt = min(dt, FORCE_FACTOR * math.sqrt(self.spacing / amax))
+        for effect in self.effects:
+            dt = min(dt, effect.max_dt())
         return min(dt, self._dt_limit)
 
     def integrate(self, dt: float) -> None:
@@ -295,6 +298,8 @@ class Simulation:
 
     def advance(self, seconds: float) -> int:
         """Take as many adaptive steps as needed to advance ``seconds`` of simulated time; returns steps."""
+        if isinstance(seconds, bool) or not isinstance(seconds, (int, float, np.integer, np.floating)):
+            raise SettingError("seconds", f"expected a number, got {type(seconds).__name__} {seconds!r}", ">= 0")
         seconds = float(seconds)
         if not math.isfinite(seconds) or seconds < 0:
             raise SettingError("seconds", f"must be finite and >= 0, got {seconds}", ">= 0")

@@ -116,14 +116,7 @@ def test_reset_only_settings_say_how_to_change_them():
     assert sim.spacing == 0.05
 
 
-ADVANCE_BUG = ("engine: Simulation.advance calls float(seconds) before validating, so a string or None "
-               "raises a bare ValueError/TypeError that does not name 'seconds'; fix: validate the type first "
-               "(isinstance(seconds, (int, float)) and not bool) and raise SettingError('seconds', ...)")
-
-
-@pytest.mark.parametrize("seconds", [math.nan, math.inf, -1.0,
-                                     pytest.param("abc", marks=pytest.mark.xfail(strict=True, reason=ADVANCE_BUG)),
-                                     pytest.param(None, marks=pytest.mark.xfail(strict=True, reason=ADVANCE_BUG))])
+@pytest.mark.parametrize("seconds", [math.nan, math.inf, -1.0, "abc", None, True])
 def test_advance_rejects_bad_durations(seconds):
     sim = fountain()
     before = fingerprint(sim)
@@ -217,9 +210,6 @@ def test_every_scene_entry_rejects_malformed_values_naming_it(scene):
     assert checked > 50
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason=(
-    "engine: scene._items does `kind not in types` on the raw value of an item's type:, so a list or mapping "
-    "there raises TypeError (unhashable) instead of a SceneError; fix: check isinstance(kind, str) first"))
 @pytest.mark.parametrize("section", ["boundaries", "fluid_blocks"])
 @pytest.mark.parametrize("value", [["box"], {"box": 1}])
 def test_an_unhashable_item_type_is_a_scene_error(section, value):

@@ -220,14 +220,7 @@ def test_stiffness_times_a_hundredth(solver):
     jump_run(sim, inv, "fluid.stiffness", 0.01 * sim.get("fluid.stiffness"))
 
 
-VISCOUS_DT_BUG = ("engine: Simulation.choose_dt has no viscous limit dt <= 0.125 h^2 / nu (Morris et al. 1997 "
-                  "eq. 36); at nu = 10 m^2/s and h = 0.05 m that is 3.1e-5 s, the controller takes ~1e-3 s and the "
-                  "explicit viscosity pumps energy in (kinetic energy 0 -> 60 J in one step); with dt_max = 3e-5 s "
-                  "the same run stays within its energy budget")
-
-
-@pytest.mark.parametrize("viscosity", [
-    "minimum", pytest.param("maximum", marks=pytest.mark.xfail(strict=True, reason=VISCOUS_DT_BUG))])
+@pytest.mark.parametrize("viscosity", ["minimum", "maximum"])
 def test_viscosity_at_the_ends_of_its_range(solver, viscosity):
     sim = fountain(solver)
     setting = sim.settings().get("fluid.viscosity")
