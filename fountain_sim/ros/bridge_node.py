@@ -754,11 +754,14 @@ class BridgeNode(Node):
 def main(argv: list[str] | None = None) -> int:
     """Console script ``fountain_bridge [--ros-args ...]``. Exit 0 on Ctrl-C/SIGTERM, 2 for a bad parameter."""
     # Our own signal handling, so the context is still up while the recording is flushed and the
-    # last report logged: SIGINT raises KeyboardInterrupt in spin, SIGTERM is made to do the same.
+    # last report logged. SIGINT and SIGTERM only set a flag that the spin loop checks: an exception
+    # raised from a handler could land inside rclpy's C++ calls (seen: a take_message turned into a
+    # RuntimeError, exit 1 on Ctrl-C), so nothing is interrupted mid-call.
     rclpy.init(args=sys.argv if argv is None else argv, signal_handler_options=SignalHandlerOptions.NO)
     faulthandler.register(signal.SIGUSR1)  # `kill -USR1 PID` prints every thread's stack (diagnosis)
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # also where the parent ignored SIGINT
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda signum, frame: stop.set())  # also where the parent ignored SIGINT
+    signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
     try:
         node = BridgeNode()
     except SettingError as e:
@@ -768,9 +771,9 @@ def main(argv: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        while rclpy.ok():  # short waits: the KeyboardInterrupt of a signal is raised between them
+        while rclpy.ok() and not stop.is_set():  # short waits, so a stop request is seen within 0.2 s
             executor.spin_once(timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         node.close()
