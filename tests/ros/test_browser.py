@@ -157,15 +157,20 @@ def test_web_viewer_shows_the_water_surface_of_the_real_fountain(chromium, start
 
     shot = tmp_path / "fountain_surface.png"
     water, points = 0, 0
+    # The camera frames the whole 3 m domain, so the basin's water covers only about 5,000 pixels of
+    # the view, and spray drawn in front of it hides part of that (a fresh-clone run ended at 4,427
+    # with the surface plainly drawn). Half the basin is asked for: still over ten times the most that
+    # the points-only view may show (< 200, test_web_viewer_shows_the_fountain_points).
+    water_wanted = 2500
 
     def surface_drawn(image):
         nonlocal water, points
         view = view_of(image)
         water, points = int(water_pixels(view).sum()), int((colormap_pixels(view) >= 0).sum())
-        return water > 5000 and points > 600  # the jet is up: the fountain, not just the basin
+        return water > water_wanted and points > 600  # the jet is up: the fountain, not just the basin
 
     blocked = browse(chromium, url, shot, surface_drawn, timeout_s=180)
-    assert water > 5000, f"{water} water-coloured pixels in the 3D view; screenshot {shot}"
+    assert water > water_wanted, f"{water} water-coloured pixels in the 3D view; screenshot {shot}"
     assert points > 600, f"{points} colormap pixels (the spray) in the 3D view; screenshot {shot}"
     assert bridge.stop() == 0, bridge.log_path.read_text()
     print("requests blocked (not 127.0.0.1):", sorted(set(blocked)))
