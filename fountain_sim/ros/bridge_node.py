@@ -366,7 +366,7 @@ def _die_with_parent() -> None:
         _LIBC.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
-class BridgeNode(Node):
+class BridgeNode(params.SettingParameters, Node):
     """See the module docstring. Raises ``SettingError`` at construction for a bad parameter."""
 
     def __init__(self, **kwargs):
@@ -431,24 +431,9 @@ class BridgeNode(Node):
             self._surface_thread.start()
 
     # ------------------------------------------------------------------ parameters
-    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
-        """Coerce and validate against the declared Settings first (``300`` for a double is fine)."""
-        checked = []
-        for p in parameter_list:
-            if p.name not in self.settings:
-                checked.append(p)
-                continue
-            setting = self.settings.get(p.name)
-            try:
-                if not setting.live:
-                    raise SettingError(p.name, "is read-only", "set it with -p or a --params-file at start")
-                checked.append(params.coerce(setting, p))
-            except SettingError as e:
-                return SetParametersResult(successful=False, reason=str(e))
-        return super().set_parameters_atomically(checked)
-
-    def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
-        return [self.set_parameters_atomically([p]) for p in parameter_list]
+    def parameter_setting(self, name: str):
+        """The declaration behind a bridge parameter (``params.SettingParameters`` validates every set)."""
+        return self.settings.get(name) if name in self.settings else None
 
     def _on_set(self, parameter_list: list[Parameter]) -> SetParametersResult:
         with self._lock:
