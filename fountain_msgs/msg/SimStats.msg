@@ -37,6 +37,11 @@ string[] effects
 
 # Steps rolled back and retried with a smaller time step since the last reset.
 uint32 rollbacks
+# True while the engine's step guard holds the simulation because it could not make a step pass its
+# checks even at smaller steps; paused_reason then says when and why (empty otherwise). The last good
+# state stays published; ~/reset or ~/load_scene goes on. (Pausing through ~/pause does not set these.)
+bool guard_paused
+string paused_reason
 # Times the last-resort domain clamp had to move a particle since the last reset (0 in a healthy run).
 uint64 clamp_count
 

@@ -495,7 +495,8 @@ class SimNode(params.SettingParameters, Node):
                        kinetic_energy=float(st["kinetic_energy"]), max_speed=float(st["max_speed"]),
                        real_time_factor=float(self._achieved), solver=st["solver"],
                        solver_iterations=int(st["solver_iterations"]), effects=list(st["effects"]),
-                       rollbacks=int(st["rollbacks"]), clamp_count=int(st["clamp_count"]),
+                       rollbacks=int(st["rollbacks"]), guard_paused=bool(st["paused"]),
+                       paused_reason=st["paused_reason"] or "", clamp_count=int(st["clamp_count"]),
                        stage_names=list(st["stage_s"]), stage_times=[float(t) for t in st["stage_s"].values()])
         self._pub_stats.publish(msg)
         wanted = cfg["real_time_factor"]

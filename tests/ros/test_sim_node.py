@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from fountain_msgs.msg import SimStats
 from fountain_msgs.srv import LoadScene
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -21,7 +22,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from fountain_sim.ros import (CLOCK_TOPIC, FIRST_CLOUD_LOG, GEOMETRY_TOPIC, PARTICLE_MARKER_NS, PARTICLES_TOPIC,
                               STATS_TOPIC, pointcloud)
 from fountain_sim.ros.sim_node import NODE_SETTINGS
-from fountain_sim.sph import Scene
+from fountain_sim.sph import Scene, Simulation
 
 ROOT = Path(__file__).resolve().parents[2]
 NODE = "/fountain_sim"
@@ -199,6 +200,33 @@ def test_services_pause_reset_and_scene_loading(start_sim, ros, tmp_path):
     assert "emitter.rate" in ros.list_params(NODE)
     assert ros.get_param(NODE, "emitter.rate") == 400.0  # the scene's own value
     assert ros.spin_until(lambda: stats[-1].solver == "none", timeout=60)
+    assert proc.alive()
+
+
+def test_a_guard_pause_is_reported_in_stats_and_reset_goes_on(start_sim, ros, tmp_path):
+    """200 particles emitted at one point with the no-overlap rule off: the step guard cannot make a
+    step pass, pauses the engine, and SimStats says so and why; the node stays up and answers, and with
+    the rule back on a reset runs the scene again."""
+    data = Scene.load("fountain").with_overrides({
+        "fluid.spacing": 0.05, "emitter.speeds": [0.0], "emitter.spread": 0.0, "emitter.jitter": 0.0,
+        "emitter.rate": 1e6, "emitter.clearance": 0.0, "emitter.position": [0.15, 0.15, 0.6]}).to_dict()
+    data["name"] = "coincident_burst"
+    data["particles"]["max_count"] = Simulation(Scene.from_dict(data)).initial_count + 200
+    path = tmp_path / "burst.yaml"
+    path.write_text(yaml.safe_dump(data))
+    proc = start_sim("-p", f"scene:={path}")
+    stats = ros.collect(SimStats, STATS_TOPIC, RELIABLE)
+    assert ros.spin_until(lambda: stats and stats[-1].guard_paused, timeout=120), proc.log()
+    reason = stats[-1].paused_reason
+    assert ("density error" in reason or "speed" in reason) and stats[-1].rollbacks >= 1, reason
+    assert proc.wait_for_log("call ~/reset or ~/load_scene to go on", timeout=10), proc.log()
+    assert np.isfinite(stats[-1].max_speed) and stats[-1].real_time_factor == 0.0
+    assert ros.get_param(NODE, "paused") is False  # the guard's pause is not the user's
+    assert ros.set_param(NODE, "emitter.clearance", "0.5").successful
+    assert ros.call(Trigger, f"{NODE}/reset", Trigger.Request()).success
+    count = len(stats)
+    assert ros.spin_until(lambda: len(stats) > count + 3 and t(stats[-1].header.stamp) > 0.2, timeout=60)
+    assert not stats[-1].guard_paused and stats[-1].paused_reason == "", stats[-1].paused_reason
     assert proc.alive()
 
 
