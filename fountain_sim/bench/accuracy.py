@@ -17,7 +17,6 @@ import datetime as _dt
 import math
 import os
 import platform
-import re
 import shutil
 import sys
 import time
@@ -25,13 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from fountain_sim.bench.readme import rewrite_section
 from fountain_sim.validation import DAM_A, G, RunConfig, convergence_order, martin_moyce, run
 
 #: the error each case is plotted and ranked by
 PRIMARY = {"hydrostatic": "density_error_mean", "hydrostatic_profile": "pressure_profile_error",
            "dam_break": "front_rms_error", "jet": "apex_error", "fountain": "apex_error"}
-BEGIN = re.compile(r"<!-- accuracy:begin[^>]*-->")
-END = "<!-- accuracy:end -->"
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -323,12 +321,7 @@ def markdown(results, command: str, seconds: float) -> str:
 
 
 def update_readme(readme: Path, body: str) -> None:
-    text = readme.read_text()
-    m = BEGIN.search(text)
-    end = text.find(END)
-    if not m or end < m.end():
-        raise SystemExit(f"{readme}: no accuracy markers ({BEGIN.pattern} ... {END})")
-    readme.write_text(text[: m.end()] + "\n" + body + text[end:])
+    rewrite_section(readme, "accuracy", lambda _old: body)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fountain_sim.bench.readme import rewrite_section
+
 ROOT = Path(__file__).resolve().parents[2]
 PEERS_VENV = ROOT / ".venv-peers"
 CACHE = ROOT / "build" / "peers"
@@ -45,8 +47,6 @@ OURS = {
 DFSPH_TOLERANCE = {"density_tolerance": 0.0005, "divergence_tolerance": 0.001, "max_iterations": 100}
 COLUMNS = ("wall_per_sim_s", "ms_per_step", "mean_dt_ms", "particle_steps_per_s", "iterations",
            "compression_mean_pct", "compression_worst_pct")
-README_BEGIN = "<!-- speed:begin"
-README_END = "<!-- speed:end -->"
 README_INTRO = ("Each block below was written by the `fountain_bench` command it names; method, the load caveat "
                 "and the hot spots: [docs/speed.md](docs/speed.md).\n")
 
@@ -338,24 +338,18 @@ def ratios(ours: dict, theirs: dict, solver: str) -> str:
 
 def update_readme(name: str, lines: list[str], readme: Path = ROOT / "README.md") -> None:
     """Replace this command's block inside the README's speed section (blocks of other commands stay)."""
-    text = readme.read_text()
-    b, e = text.find(README_BEGIN), text.find(README_END)
-    if b < 0 or e < b:
-        raise RuntimeError(f"{readme}: no '{README_BEGIN} ... {README_END}' section")
-    head_end = text.index("\n", b) + 1
-    body = text[head_end:e]
     start, stop = f"<!-- {name} -->\n", f"<!-- /{name} -->\n"
     block = start + "\n".join(lines).rstrip() + "\n" + stop
-    if start in body and stop in body:
-        body = body[:body.index(start)] + block + body[body.index(stop) + len(stop):]
-    else:
-        body = "" if body.strip().startswith("*Not yet generated") else body
-        body = (body.rstrip() + "\n\n" if body.strip() else "") + block
-    if README_INTRO not in body:
-        body = README_INTRO + "\n" + body
-    tmp = readme.with_suffix(".md.tmp")
-    tmp.write_text(text[:head_end] + body + text[e:])
-    tmp.replace(readme)
+
+    def edit(body: str) -> str:
+        if start in body and stop in body:
+            body = body[:body.index(start)] + block + body[body.index(stop) + len(stop):]
+        else:
+            body = "" if body.strip().startswith("*Not yet generated") else body
+            body = (body.rstrip() + "\n\n" if body.strip() else "") + block
+        return body if README_INTRO in body else README_INTRO + "\n" + body
+
+    rewrite_section(readme, "speed", edit)
 
 
 # ------------------------------------------------------------------------------------------ main
