@@ -39,13 +39,11 @@ churns at about ten times the speed it has without it.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
 from ...settings import Setting
-from ..kernels import kernel_grad_factor
+from ..pairs import FASTMATH, PairCache
 from .base import PressureSolver
 
 #: the least iterations of either solve (SPlisHSPlasH's m_minIterations)
@@ -58,50 +56,21 @@ WALL_MIRROR = 2.0
 RELAXATION = 0.5
 
 
-@njit(cache=True, inline="always")
-def _offset(xi, yi, zi, other, j, h, kind):
-    """x_i - x_j and the kernel gradient factor (grad W_ij = factor * (x_i - x_j))."""
-    d0 = xi - other[j, 0]
-    d1 = yi - other[j, 1]
-    d2 = zi - other[j, 2]
-    return d0, d1, d2, kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
-
-
 @njit(cache=True, parallel=True)
-def dfsph_factors(pos, mass, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_count, rho0, out):
-    """out_i = 1 / D_i [m^2] (0 for a particle without neighbours): the 2017 paper's alpha_i / rho_i."""
+def dfsph_factors(n, fluid_sum, fluid_sq, wall_sum, out):
+    """out_i = 1 / D_i [m^2] (0 for a particle without neighbours): the 2017 paper's alpha_i / rho_i,
+    from the per-particle sums of the step's ``PairCache``."""
     for i in prange(n):
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        gx = 0.0
-        gy = 0.0
-        gz = 0.0
-        squares = 0.0
-        wx = 0.0
-        wy = 0.0
-        wz = 0.0
-        for k in range(nbr_count[i]):
-            j = nbr[i, k]
-            d0, d1, d2, gw = _offset(xi, yi, zi, pos, j, h, kind)
-            f = mass[j] / rho0 * gw
-            gx += f * d0
-            gy += f * d1
-            gz += f * d2
-            squares += f * f * (d0 * d0 + d1 * d1 + d2 * d2)
-        for k in range(wnbr_count[i]):
-            j = wnbr[i, k]
-            d0, d1, d2, gw = _offset(xi, yi, zi, bpos, j, h, kind)
-            f = bpsi[j] / rho0 * gw
-            wx += f * d0
-            wy += f * d1
-            wz += f * d2
+        gx, gy, gz = fluid_sum[i, 0], fluid_sum[i, 1], fluid_sum[i, 2]
+        wx, wy, wz = wall_sum[i, 0], wall_sum[i, 1], wall_sum[i, 2]
         total = (gx + wx) * (gx + WALL_MIRROR * wx) + (gy + wy) * (gy + WALL_MIRROR * wy) + \
-            (gz + wz) * (gz + WALL_MIRROR * wz) + squares
+            (gz + wz) * (gz + WALL_MIRROR * wz) + fluid_sq[i]
         out[i] = 1.0 / total if total > 0.0 else 0.0
 
 
-@njit(cache=True, parallel=True)
-def dfsph_errors(pos, vel, mass, density, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_count, rho0,
-                 dt, divergence, factor, ksum, k_out):
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def dfsph_errors(vel, density, n, nbr, nbr_count, wnbr_count, fluid, wall_sum, rho0, dt, divergence, factor,
+                 ksum, k_out):
     """One projected Jacobi update: the error e_i of particle i, its new total k_i = max(ksum_i + e_i / D_i, 0)
     and the change k_out_i = k_i - ksum_i to apply; returns the summed residual of this complementarity
     problem (|e_i| where particle i has pressure, max(e_i, 0) where it has none).
@@ -109,22 +78,16 @@ def dfsph_errors(pos, vel, mass, density, n, nbr, nbr_count, h, kind, bpos, bpsi
     divergence: e_i = D rho_i/Dt / rho0 [1/s] (0 target for a neighbour-deficient particle); else the
     predicted compression rho*_i / rho0 - 1 after moving dt with the current velocities. Clamping the
     total, not the change, lets an iteration take back pressure that a warm start or an earlier
-    iteration put in too much, as IISPH clamps its pressure (Ihmsen et al. 2014)."""
+    iteration put in too much, as IISPH clamps its pressure (Ihmsen et al. 2014). The walls are static,
+    so their part sum_b V_b v_i.grad W_ib is v_i.wall_sum_i."""
     total = 0.0
     for i in prange(n):
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
-        rate = 0.0
+        rate = vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2]
         for k in range(nbr_count[i]):
             j = nbr[i, k]
-            d0, d1, d2, gw = _offset(xi, yi, zi, pos, j, h, kind)
-            f = mass[j] / rho0 * gw
-            rate += f * ((vx - vel[j, 0]) * d0 + (vy - vel[j, 1]) * d1 + (vz - vel[j, 2]) * d2)
-        for k in range(wnbr_count[i]):
-            j = wnbr[i, k]
-            d0, d1, d2, gw = _offset(xi, yi, zi, bpos, j, h, kind)
-            f = bpsi[j] / rho0 * gw
-            rate += f * (vx * d0 + vy * d1 + vz * d2)
+            rate += fluid[i, 0, k] * (vx - vel[j, 0]) + fluid[i, 1, k] * (vy - vel[j, 1]) + \
+                fluid[i, 2, k] * (vz - vel[j, 2])
         if divergence:
             e = rate
             if nbr_count[i] + wnbr_count[i] < MIN_DIVERGENCE_NEIGHBOURS:
@@ -147,44 +110,48 @@ def _wall_stiffness(k, lift):
     return k + max(k + lift, 0.0)
 
 
-@njit(cache=True, parallel=True)
-def dfsph_correct(pos, mass, n, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_count, rho0, ksum, k, scale,
-                  lift, gx, gy, gz, vel):
-    """Apply the change k to the totals ksum (before it is added to them):
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def dfsph_correct(n, nbr, nbr_count, wnbr_count, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k,
+                  scale, lift, vel):
+    """Apply the change k to the totals ksum (and add it to them):
 
     v_i -= scale [sum_j V_j (k_i + k_j) grad W_ij + sum_b V_b ((K_i + K_b) - (K'_i + K'_b)) grad W_ib]
 
     (2017 eq. 9 and 12; K = ksum + k, K' = ksum, wall values from ``_wall_stiffness`` with
-    c = ``lift``). The symmetric fluid form conserves momentum between pairs. It reads only k and
-    ksum, so it runs in place."""
+    c = ``lift``). The symmetric fluid form conserves momentum between pairs. Where no wall value is
+    cut at 0 (K + c min_b g.(x_b - x_i) >= 0 for both totals, the usual case below the surface) the
+    wall sum is linear in K: [K > 0] (2 K wall_sum_i + c wall_up_sum_i); only other particles walk
+    their wall row. It reads k and its own ksum_i only, so it updates ksum in place."""
     for i in prange(n):
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         ki = k[i]
         ax = 0.0
         ay = 0.0
         az = 0.0
         for kk in range(nbr_count[i]):
-            j = nbr[i, kk]
-            both = ki + k[j]
-            if both == 0.0:
-                continue
-            d0, d1, d2, gw = _offset(xi, yi, zi, pos, j, h, kind)
-            f = mass[j] / rho0 * both * gw
-            ax += f * d0
-            ay += f * d1
-            az += f * d2
-        if ki != 0.0:
+            both = ki + k[nbr[i, kk]]
+            ax += fluid[i, 0, kk] * both
+            ay += fluid[i, 1, kk] * both
+            az += fluid[i, 2, kk] * both
+        if ki != 0.0 and wnbr_count[i] > 0:
             old = ksum[i]
             new = old + ki
-            for kk in range(wnbr_count[i]):
-                j = wnbr[i, kk]
-                d0, d1, d2, gw = _offset(xi, yi, zi, bpos, j, h, kind)
-                up = -lift * (gx * d0 + gy * d1 + gz * d2)
-                both = _wall_stiffness(new, up) - _wall_stiffness(old, up)
-                f = bpsi[j] / rho0 * both * gw
-                ax += f * d0
-                ay += f * d1
-                az += f * d2
+            low = lift * wall_up_min[i]
+            if (old <= 0.0 or old + low >= 0.0) and (new <= 0.0 or new + low >= 0.0):
+                on_new = 1.0 if new > 0.0 else 0.0
+                on_old = 1.0 if old > 0.0 else 0.0
+                c2 = 2.0 * (on_new * new - on_old * old)
+                cu = lift * (on_new - on_old)
+                ax += c2 * wall_sum[i, 0] + cu * wall_up_sum[i, 0]
+                ay += c2 * wall_sum[i, 1] + cu * wall_up_sum[i, 1]
+                az += c2 * wall_sum[i, 2] + cu * wall_up_sum[i, 2]
+            else:
+                for kk in range(wnbr_count[i]):
+                    up = lift * wall_up[i, kk]
+                    both = _wall_stiffness(new, up) - _wall_stiffness(old, up)
+                    ax += wall[i, 0, kk] * both
+                    ay += wall[i, 1, kk] * both
+                    az += wall[i, 2, kk] * both
+        ksum[i] += ki
         vel[i, 0] -= scale * ax
         vel[i, 1] -= scale * ay
         vel[i, 2] -= scale * az
@@ -217,10 +184,33 @@ def _warm(previous, change, n, fraction, out):
         out[i] = fraction * previous[i] if change[i] > 0.0 else 0.0
 
 
-@njit(cache=True, parallel=True)
-def _accumulate(total, k, n):
-    for i in prange(n):
-        total[i] += k[i]
+@njit(cache=True)
+def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, density, rho0, dt,
+            divergence, factor, warm, warm_fraction, tolerance, max_iterations, vel, ksum, k, err):
+    """Jacobi iterations on ``vel`` until the mean error (x dt for divergence) <= tolerance, at least
+    MIN_ITERATIONS; returns (iterations, mean error) and leaves the accumulated k in ``ksum``. One
+    compiled loop: no interpreter work between sweeps. ``warm_fraction`` > 0 first applies that
+    fraction of ``warm`` on particles compressed now (SPlisHSPlasH's warmstartPressureSolve)."""
+    scale = 1.0 if divergence else 1.0 / dt
+    # the hydrostatic wall extrapolation belongs to pressure, k = kappa dt^2 (none in the divergence solve)
+    lift = 0.0 if divergence else dt * dt
+    unit = dt if divergence else 1.0
+    ksum[:n] = 0.0
+    if warm_fraction > 0.0:
+        dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum, err)
+        _warm(warm, err, n, warm_fraction, k)
+        dfsph_correct(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k, scale,
+                      lift, vel)
+    iterations, error = 0, 0.0
+    while iterations < max_iterations:
+        total = dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum, k)
+        error = total / n * unit
+        if error <= tolerance and iterations >= MIN_ITERATIONS:
+            break
+        dfsph_correct(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k, scale,
+                      lift, vel)
+        iterations += 1
+    return iterations, error
 
 
 class DFSPH(PressureSolver):
@@ -252,6 +242,8 @@ class DFSPH(PressureSolver):
         #: mean(D rho/Dt / rho0) * dt the last divergence solve reached
         self.divergence_error = 0.0
         self._capacity = 0
+        #: V_j grad W_ij per neighbour pair of the current step
+        self.pairs = PairCache(np.float32)
 
     def _buffers(self) -> None:
         """Per-particle arrays: warm-start values as pool fields (they follow reorder and retire),
@@ -267,48 +259,22 @@ class DFSPH(PressureSolver):
             self.vstar = np.zeros((pool.capacity, 3))
             self.vstar_err = np.zeros(pool.capacity)
 
-    def _common(self):
-        sim = self.sim
-        a, nl, b = sim.pool.arrays, sim.neighbours, sim.walls
-        return (a["position"], a["mass"], sim.pool.n, nl.nbr, nl.count, sim.support, sim.kernel,
-                b.position, b.psi, nl.wall_nbr, nl.wall_count, sim.values["fluid.rest_density"])
-
     def _solve(self, vel, dt: float, divergence: bool, warm: np.ndarray, tolerance: float) -> tuple[int, float]:
-        """Jacobi iterations on ``vel`` until mean error (x dt for divergence) <= tolerance; returns
-        (iterations, mean error) and leaves the accumulated k in ``self.ksum``."""
-        sim, v = self.sim, self.sim.values
-        pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0 = self._common()
-        density = sim.pool.arrays["density"]
-        scale = 1.0 if divergence else 1.0 / dt
-        g = v.get("gravity", (0.0, 0.0, 0.0))
-        # the hydrostatic wall extrapolation belongs to pressure, k = kappa dt^2 (none in the divergence solve)
-        lift = 0.0 if divergence else dt * dt
-        self.ksum[:n] = 0.0
-        if v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]:
-            # warm-start only particles that are compressed before it (SPlisHSPlasH's warmstartPressureSolve)
-            dfsph_errors(pos, vel, mass, density, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, dt, divergence,
-                         self.factor, self.ksum, self.vstar_err)
-            _warm(warm, self.vstar_err, n, self.WARM_START_FRACTION, self.k)
-            dfsph_correct(pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, self.ksum, self.k, scale,
-                          lift, g[0], g[1], g[2], vel)
-            _accumulate(self.ksum, self.k, n)
-        unit = dt if divergence else 1.0
-        iterations, error = 0, 0.0
-        while iterations < v["dfsph.max_iterations"]:
-            total = dfsph_errors(pos, vel, mass, density, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, dt,
-                                 divergence, self.factor, self.ksum, self.k)
-            error = total / n * unit
-            if error <= tolerance and iterations >= MIN_ITERATIONS:
-                break
-            dfsph_correct(pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, self.ksum, self.k, scale,
-                          lift, g[0], g[1], g[2], vel)
-            _accumulate(self.ksum, self.k, n)
-            iterations += 1
+        """Jacobi iterations on ``vel`` (see ``_jacobi``) over this step's ``PairCache``."""
+        sim, v, c, nl = self.sim, self.sim.values, self.pairs, self.sim.neighbours
+        on = v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]
+        iterations, error = _jacobi(
+            sim.pool.n, nl.nbr, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
+            c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, divergence, self.factor, warm,
+            self.WARM_START_FRACTION if on else 0.0, tolerance, v["dfsph.max_iterations"], vel, self.ksum, self.k,
+            self.vstar_err)
+        for _ in range(iterations):
             sim.count("divergence" if divergence else "pressure")  # stats()['calls']: iterations so far
         return iterations, error
 
     def step(self) -> float:
         sim, v = self.sim, self.sim.values
+        rho0 = v["fluid.rest_density"]
         sim.update_neighbours()
         sim.compute_density()
         self._buffers()
@@ -321,9 +287,11 @@ class DFSPH(PressureSolver):
             sim.enforce_boundaries(dt)
             sim.emit(dt)
             return dt
+        with sim.timed("pairs"):
+            self.pairs.update(sim)
+            c = self.pairs
+            dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, self.factor)
         with sim.timed("divergence"):
-            pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0 = self._common()
-            dfsph_factors(pos, mass, n, nbr, cnt, h, kind, bpos, bpsi, wnbr, wcnt, rho0, self.factor)
             if v["dfsph.divergence_solve"]:
                 dt_prev = sim.dt if sim.dt > 0.0 else v["time.dt_max"]
                 self.divergence_iterations, self.divergence_error = self._solve(
