@@ -33,6 +33,7 @@ def test_cache_holds_volume_times_kernel_gradient_per_stored_pair(tank):
         j = nl.nbr[i, :nl.count[i]]
         want = (a["mass"][j] / rho0)[:, None] * kernel_gradients(a["position"][i] - a["position"][j], sim.support,
                                                                     sim.kernel)
+        np.testing.assert_array_equal(c.index[i, :nl.count[i]], j)
         got = c.fluid[i, :, :nl.count[i]].T
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
         np.testing.assert_allclose(c.fluid_sum[i], want.sum(axis=0), rtol=1e-6, atol=1e-4)
@@ -58,7 +59,7 @@ def test_dfsph_closed_form_wall_sum_equals_the_wall_loop(tank, lift):
     for low in (c.wall_up_min[:n], np.full(n, -np.inf)):  # the shortcut where it applies; the loop everywhere
         vel = np.zeros((n, 3))
         ks = ksum.copy()
-        dfsph_correct(n, nl.nbr, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
+        dfsph_correct(n, c.index, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
                       np.ascontiguousarray(low), ks, k, 1.0, lift, vel)
         np.testing.assert_allclose(ks, ksum + k)
         results.append(vel)

@@ -264,7 +264,7 @@ class DFSPH(PressureSolver):
         sim, v, c, nl = self.sim, self.sim.values, self.pairs, self.sim.neighbours
         on = v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]
         iterations, error = _jacobi(
-            sim.pool.n, nl.nbr, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
+            sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
             c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, divergence, self.factor, warm,
             self.WARM_START_FRACTION if on else 0.0, tolerance, v["dfsph.max_iterations"], vel, self.ksum, self.k,
             self.vstar_err)
