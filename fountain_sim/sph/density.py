@@ -5,12 +5,18 @@ spacings); this pass keeps the real ones in fixed-width per-particle lists, so e
 the step (pressure, viscosity, solver iterations) loops over about 30 neighbours instead of about
 200 candidates. Positions do not move between this pass and integration, so the lists stay exact.
 
+Fluid pairs are visited once (Ihmsen et al. 2014, sec. 4.1's symmetry): particle i looks only
+forward in cell order (its own cell after i, the cells after its own in its row, and the rows after
+its own), and each pair found adds to both densities and both lists. That halves the distance tests
+and kernel evaluations. Walls are not symmetric (no wall lists), so i looks at all of its wall rows.
+
 rho_i = sum_j m_j W_ij (self included) + sum_b psi_b W_ib  (Akinci et al. 2012, eq. 6).
 """
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -20,60 +26,85 @@ from .kernels import kernel_w
 
 @njit(cache=True, parallel=True)
 def _density_and_lists(pos, mass, n, cell, cell_start, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bstart,
-                       nbr, nbr_count, wnbr, wnbr_count, out):
+                       layers, nbr, nbr_count, wnbr, wnbr_count, out):
     """Fill density out[:n] and the lists. Counts are the true neighbour counts; where one exceeds the
-    list width only the first ``width`` were stored, and the caller widens the lists and calls again."""
+    list width only the first ``width`` were stored, and the caller widens the lists and calls again.
+
+    Threads take slabs of ``layers`` (>= reach) cell layers in z, even slabs first, then odd ones: a
+    slab's forward pairs reach only into itself and the next slab, so no two threads write one row.
+    With a single slab (one thread) each list comes out in ascending order.
+    """
     has_walls = bpos.shape[0] > 0
     width = nbr.shape[1]
     wwidth = wnbr.shape[1]
+    h2 = h * h
+    self_w = kernel_w(0.0, h, kind)
     for i in prange(n):
-        c = cell[i]
-        cx = c % dims[0]
-        cy = (c // dims[0]) % dims[1]
-        cz = c // (dims[0] * dims[1])
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        rho = 0.0
-        k = 0
-        kw = 0
-        for dz in range(-reach, reach + 1):
-            z = cz + dz
-            if z < 0 or z >= dims[2]:
-                continue
-            gz = slab_gap(zi, z, lo[2], cell_size, dims[2])
-            for dy in range(-reach, reach + 1):
-                y = cy + dy
-                if y < 0 or y >= dims[1]:
-                    continue
-                gy = slab_gap(yi, y, lo[1], cell_size, dims[1])
-                if gy * gy + gz * gz >= h * h:
-                    continue  # the whole row is out of reach
-                s, e = row_span(cell_start, dims, cx, y, z, reach)
-                for j in range(s, e):
-                    d0 = xi - pos[j, 0]
-                    d1 = yi - pos[j, 1]
-                    d2 = zi - pos[j, 2]
-                    r2 = d0 * d0 + d1 * d1 + d2 * d2
-                    if r2 < h * h:
-                        rho += mass[j] * kernel_w(math.sqrt(r2), h, kind)
-                        if j != i:
-                            if k < width:
-                                nbr[i, k] = j
-                            k += 1
-                if has_walls:
-                    s, e = row_span(bstart, dims, cx, y, z, reach)
-                    for j in range(s, e):
-                        d0 = xi - bpos[j, 0]
-                        d1 = yi - bpos[j, 1]
-                        d2 = zi - bpos[j, 2]
-                        r2 = d0 * d0 + d1 * d1 + d2 * d2
-                        if r2 < h * h:
-                            rho += bpsi[j] * kernel_w(math.sqrt(r2), h, kind)
-                            if kw < wwidth:
-                                wnbr[i, kw] = j
-                            kw += 1
-        out[i] = rho
-        nbr_count[i] = k
-        wnbr_count[i] = kw
+        nbr_count[i] = 0
+        out[i] = mass[i] * self_w
+    plane = dims[0] * dims[1]
+    slabs = (dims[2] + layers - 1) // layers
+    for phase in range(2):
+        for slab in prange((slabs - phase + 1) // 2):
+            z0 = (2 * slab + phase) * layers
+            z1 = min(z0 + layers, dims[2])
+            for i in range(cell_start[z0 * plane], cell_start[z1 * plane]):
+                c = cell[i]
+                cx = c % dims[0]
+                cy = (c // dims[0]) % dims[1]
+                cz = c // plane
+                xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+                mi = mass[i]
+                rho = 0.0
+                k = nbr_count[i]
+                kw = 0
+                for dz in range(-reach, reach + 1):
+                    z = cz + dz
+                    if z < 0 or z >= dims[2]:
+                        continue
+                    gz = slab_gap(zi, z, lo[2], cell_size, dims[2])
+                    for dy in range(-reach, reach + 1):
+                        y = cy + dy
+                        if y < 0 or y >= dims[1]:
+                            continue
+                        gy = slab_gap(yi, y, lo[1], cell_size, dims[1])
+                        if gy * gy + gz * gz >= h2:
+                            continue  # the whole row is out of reach
+                        if dz > 0 or (dz == 0 and dy >= 0):  # a forward row: fluid pairs (i, j > i)
+                            s, e = row_span(cell_start, dims, cx, y, z, reach)
+                            if dz == 0 and dy == 0:
+                                s = i + 1
+                            for j in range(s, e):
+                                d0 = xi - pos[j, 0]
+                                d1 = yi - pos[j, 1]
+                                d2 = zi - pos[j, 2]
+                                r2 = d0 * d0 + d1 * d1 + d2 * d2
+                                if r2 < h2:
+                                    w = kernel_w(math.sqrt(r2), h, kind)
+                                    rho += mass[j] * w
+                                    out[j] += mi * w
+                                    if k < width:
+                                        nbr[i, k] = j
+                                    k += 1
+                                    kj = nbr_count[j]
+                                    if kj < width:
+                                        nbr[j, kj] = i
+                                    nbr_count[j] = kj + 1
+                        if has_walls:
+                            s, e = row_span(bstart, dims, cx, y, z, reach)
+                            for j in range(s, e):
+                                d0 = xi - bpos[j, 0]
+                                d1 = yi - bpos[j, 1]
+                                d2 = zi - bpos[j, 2]
+                                r2 = d0 * d0 + d1 * d1 + d2 * d2
+                                if r2 < h2:
+                                    rho += bpsi[j] * kernel_w(math.sqrt(r2), h, kind)
+                                    if kw < wwidth:
+                                        wnbr[i, kw] = j
+                                    kw += 1
+                out[i] += rho
+                nbr_count[i] = k
+                wnbr_count[i] = kw
 
 
 class NeighbourLists:
@@ -98,14 +129,17 @@ class NeighbourLists:
         self.wall_nbr = np.zeros((self.capacity, self.wall_width), dtype=np.int32)
         self.wall_count = np.zeros(self.capacity, dtype=np.int32)
 
-    def density(self, pos, mass, n, grid, walls, h, kind, out) -> None:
+    def density(self, pos, mass, n, grid, walls, h, kind, out, layers: int | None = None) -> None:
         """Summation density into out[:n] and the lists, widening them (rarely) when a particle has more
-        neighbours than fit."""
+        neighbours than fit. ``layers``: cell layers per thread's slab (default: one slab for one thread,
+        the thinnest slabs for more)."""
         self.reserve(n)
+        if layers is None:
+            layers = int(grid.dims[2]) if numba.get_num_threads() == 1 else grid.reach
         while True:
             _density_and_lists(pos, mass, n, grid.cell, grid.cell_start, grid.dims, grid.lo, grid.cell_size,
-                               grid.reach, h, kind, walls.position, walls.psi, walls.grid.cell_start, self.nbr,
-                               self.count, self.wall_nbr, self.wall_count, out)
+                               grid.reach, h, kind, walls.position, walls.psi, walls.grid.cell_start, layers,
+                               self.nbr, self.count, self.wall_nbr, self.wall_count, out)
             worst = int(self.count[:n].max()) if n else 0
             wworst = int(self.wall_count[:n].max()) if n else 0
             if worst <= self.width and wworst <= self.wall_width:

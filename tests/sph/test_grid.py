@@ -14,8 +14,9 @@ def brute_force(points, radius):
     return [set(np.nonzero(row)[0]) for row in close]
 
 
-def grid_neighbours(points, lo, hi, radius, reach=1):
-    """Neighbours as the engine finds them: grid sort, then the density pass that fills the lists."""
+def grid_neighbours(points, lo, hi, radius, reach=1, layers=None):
+    """Neighbours as the engine finds them: grid sort, then the density pass that fills the lists
+    (``layers``: the threads' slab thickness in cells; None: the engine's choice)."""
     n = len(points)
     grid = UniformGrid(lo, hi, radius / reach, n, reach)
     order = grid.sort(points, n).copy()
@@ -26,7 +27,7 @@ def grid_neighbours(points, lo, hi, radius, reach=1):
     lists.wall_width = 4
     lists.capacity = 0
     lists.reserve(n)
-    lists.density(sorted_pts, np.ones(n), n, grid, no_walls, radius, 0, np.zeros(n))
+    lists.density(sorted_pts, np.ones(n), n, grid, no_walls, radius, 0, np.zeros(n), layers)
     result = [set() for _ in points]
     for k in range(n):
         result[order[k]] = set(order[lists.nbr[k, :lists.count[k]]])
@@ -34,14 +35,18 @@ def grid_neighbours(points, lo, hi, radius, reach=1):
 
 
 @pytest.mark.parametrize("reach", [1, 2])
-def test_random_points_match_brute_force(reach):
+@pytest.mark.parametrize("slabs", ["one", "thinnest"])
+def test_random_points_match_brute_force(reach, slabs):
+    """Both slab layouts of the pair pass (one thread: one slab; more: slabs of ``reach`` layers)."""
     rng = np.random.default_rng(0)
     pts = rng.uniform(0.0, 1.0, (1500, 3))
-    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.07, reach)[0] == brute_force(pts, 0.07)
+    layers = 10 ** 6 if slabs == "one" else reach
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.07, reach, layers)[0] == brute_force(pts, 0.07)
 
 
 @pytest.mark.parametrize("reach", [1, 2])
-def test_points_on_cell_faces_domain_edges_and_outside(reach):
+@pytest.mark.parametrize("layers", [None, 1])
+def test_points_on_cell_faces_domain_edges_and_outside(reach, layers):
     """Exact cell-face coordinates, the domain faces, and points far outside the grid are all found."""
     rng = np.random.default_rng(1)
     r = 0.1
@@ -49,7 +54,7 @@ def test_points_on_cell_faces_domain_edges_and_outside(reach):
     jittered = faces + rng.choice([-1e-12, 0.0, 1e-12], faces.shape)
     outside = rng.uniform(-0.5, 1.5, (400, 3))                   # many outside [0, 1]^3
     pts = np.concatenate([faces, jittered, outside, rng.uniform(0, 1, (300, 3))])
-    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r, reach)[0] == brute_force(pts, r)
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r, reach, layers and reach)[0] == brute_force(pts, r)
 
 
 def test_counting_sort_is_stable_and_cells_are_contiguous():
@@ -67,3 +72,36 @@ def test_counting_sort_is_stable_and_cells_are_contiguous():
 def test_degenerate_grid_one_cell():
     pts = np.random.default_rng(3).uniform(0, 0.05, (50, 3))
     assert grid_neighbours(pts, [0, 0, 0], [0.05, 0.05, 0.05], 0.5)[0] == brute_force(pts, 0.5)
+
+
+@pytest.mark.parametrize("reach", [1, 2])
+@pytest.mark.parametrize("layers", [None, 1, 2])
+def test_density_and_wall_lists_match_brute_force(reach, layers):
+    """Density (each fluid pair visited once, added to both) and the wall lists, against direct sums,
+    with particles and walls inside and outside the grid."""
+    from fountain_sim.sph.kernels import kernel_values
+
+    rng = np.random.default_rng(4)
+    lo, hi, h = np.zeros(3), np.ones(3), 0.09
+    pts = np.concatenate([rng.uniform(-0.2, 1.2, (700, 3)), rng.uniform(0.4, 0.6, (500, 3))])
+    floor = np.c_[rng.uniform(0.0, 1.0, (300, 2)), np.zeros(300)]
+    walls = np.concatenate([rng.uniform(-0.2, 1.2, (600, 3)), floor])
+    n = len(pts)
+    grid = UniformGrid(lo, hi, h / reach, n, reach)
+    order = grid.sort(pts, n).copy()
+    p = np.ascontiguousarray(pts[order])
+    mass = rng.uniform(0.5, 1.5, n)
+    b = BoundaryParticles(walls, lo, hi, h, 1.0, 1000.0, reach)
+    b.psi[:] = rng.uniform(0.5, 1.5, b.n)
+    lists = NeighbourLists(n, 2.0)
+    rho = np.zeros(n)
+    lists.density(p, mass, n, grid, b, h, 0, rho, layers and layers * reach)
+
+    rf = np.sqrt(((p[:, None] - p[None]) ** 2).sum(-1))
+    rw = np.sqrt(((p[:, None] - b.position[None]) ** 2).sum(-1))
+    wf = kernel_values(rf.ravel(), h, 0).reshape(rf.shape)
+    ww = kernel_values(rw.ravel(), h, 0).reshape(rw.shape)
+    np.testing.assert_allclose(rho, wf @ mass + ww @ b.psi, rtol=1e-12)
+    for i in range(n):
+        assert set(lists.wall_nbr[i, :lists.wall_count[i]]) == set(np.nonzero(rw[i] < h)[0])
+        assert sorted(lists.nbr[i, :lists.count[i]]) == sorted(set(np.nonzero(rf[i] < h)[0]) - {i})
