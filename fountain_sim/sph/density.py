@@ -111,9 +111,12 @@ class NeighbourLists:
     """Per-particle fluid and wall neighbour rows of the current step (``nbr[i, :nbr_count[i]]``)."""
 
     def __init__(self, capacity: int, support_factor: float):
-        expected = 4.0 / 3.0 * math.pi * support_factor ** 3  # neighbours at rest density
-        self.width = int(math.ceil(1.6 * expected)) + 8
-        self.wall_width = self.width
+        # Rows start a little wider than the neighbours at rest density (about 33 at a support of two
+        # spacings), wall rows at half that (a particle on a flat wall has about 16); density() widens
+        # them when a particle has more. Narrow rows keep the lists, walked by every later pass, small.
+        expected = 4.0 / 3.0 * math.pi * support_factor ** 3
+        self.width = int(math.ceil(1.2 * expected))
+        self.wall_width = int(math.ceil(0.5 * expected))
         self.capacity = 0
         self.nbr = np.zeros((0, self.width), dtype=np.int32)
         self.reserve(capacity)
