@@ -158,6 +158,16 @@ class BoundaryParticles:
     def set_rest_density(self, rest_density: float) -> None:
         np.multiply(self.volume, rest_density, out=self.psi)
 
+    def share_table(self, fluid_grid: UniformGrid) -> None:
+        """Put this grid's cell table beside ``fluid_grid``'s (same cells) in one (cells, 4) array, so
+        the density pass reads a row's fluid and wall spans from one cache line (idempotent)."""
+        if self.grid.span.base is not None and self.grid.span.base is fluid_grid.span.base:
+            return
+        table = np.empty((fluid_grid.span.shape[0], 4), dtype=np.int32)
+        table[:, :2] = fluid_grid.span
+        table[:, 2:] = self.grid.span
+        fluid_grid.span, self.grid.span = table[:, :2], table[:, 2:]
+
 
 @njit(cache=True, parallel=True)
 def clamp_to_domain(pos, vel, n, lo, hi):

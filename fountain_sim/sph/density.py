@@ -20,12 +20,12 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from .grid import row_span, slab_gap
+from .grid import first_at_or_after, row_span, slab_gap
 from .kernels import kernel_w
 
 
 @njit(cache=True, parallel=True)
-def _density_and_lists(pos, mass, n, cell, cell_start, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bstart,
+def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
                        layers, nbr, nbr_count, wnbr, wnbr_count, out):
     """Fill density out[:n] and the lists. Counts are the true neighbour counts; where one exceeds the
     list width only the first ``width`` were stored, and the caller widens the lists and calls again.
@@ -48,7 +48,7 @@ def _density_and_lists(pos, mass, n, cell, cell_start, dims, lo, cell_size, reac
         for slab in prange((slabs - phase + 1) // 2):
             z0 = (2 * slab + phase) * layers
             z1 = min(z0 + layers, dims[2])
-            for i in range(cell_start[z0 * plane], cell_start[z1 * plane]):
+            for i in range(first_at_or_after(cell, n, z0 * plane), first_at_or_after(cell, n, z1 * plane)):
                 c = cell[i]
                 cx = c % dims[0]
                 cy = (c // dims[0]) % dims[1]
@@ -71,7 +71,7 @@ def _density_and_lists(pos, mass, n, cell, cell_start, dims, lo, cell_size, reac
                         if gy * gy + gz * gz >= h2:
                             continue  # the whole row is out of reach
                         if dz > 0 or (dz == 0 and dy >= 0):  # a forward row: fluid pairs (i, j > i)
-                            s, e = row_span(cell_start, dims, cx, y, z, reach)
+                            s, e = row_span(span, dims, cx, y, z, reach)
                             if dz == 0 and dy == 0:
                                 s = i + 1
                             for j in range(s, e):
@@ -91,7 +91,7 @@ def _density_and_lists(pos, mass, n, cell, cell_start, dims, lo, cell_size, reac
                                         nbr[j, kj] = i
                                     nbr_count[j] = kj + 1
                         if has_walls:
-                            s, e = row_span(bstart, dims, cx, y, z, reach)
+                            s, e = row_span(bspan, dims, cx, y, z, reach)
                             for j in range(s, e):
                                 d0 = xi - bpos[j, 0]
                                 d1 = yi - bpos[j, 1]
@@ -140,8 +140,8 @@ class NeighbourLists:
         if layers is None:
             layers = int(grid.dims[2]) if numba.get_num_threads() == 1 else grid.reach
         while True:
-            _density_and_lists(pos, mass, n, grid.cell, grid.cell_start, grid.dims, grid.lo, grid.cell_size,
-                               grid.reach, h, kind, walls.position, walls.psi, walls.grid.cell_start, layers,
+            _density_and_lists(pos, mass, n, grid.cell, grid.span, grid.dims, grid.lo, grid.cell_size,
+                               grid.reach, h, kind, walls.position, walls.psi, walls.grid.span, layers,
                                self.nbr, self.count, self.wall_nbr, self.wall_count, out)
             worst = int(self.count[:n].max()) if n else 0
             wworst = int(self.wall_count[:n].max()) if n else 0

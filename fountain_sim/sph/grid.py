@@ -1,15 +1,19 @@
 """Uniform-grid neighbour search (Ihmsen et al. 2014, sec. 4.1; Green 2010 "Particle Simulation using CUDA").
 
 Cells are one support radius wide divided by ``reach`` (1 or 2), so every neighbour of a particle
-lies within ``reach`` cells of its own on each axis. Particles are counting-sorted by cell (stable,
-O(N + cells)), and the caller reorders its particle arrays into that order, so a neighbour loop
-streams through memory: the cells of one (y, z) row are contiguous and are read as one span. With
-half-width cells (reach 2) and rows skipped when their slab lies farther than the support, a
-particle examines about 45 % fewer candidates than with the 27 full cells.
+lies within ``reach`` cells of its own on each axis. Particles are sorted by cell (stable), and the
+caller reorders its particle arrays into that order, so a neighbour loop streams through memory: the
+cells of one (y, z) row are contiguous and are read as one span. With half-width cells (reach 2) and
+rows skipped when their slab lies farther than the support, a particle examines about 45 % fewer
+candidates than with the 27 full cells.
 
-Particles outside the grid are put in the nearest border cell. Clamping a cell coordinate is
-monotone and never increases the difference of two coordinates, so two particles closer than one
-cell still land in adjacent cells: the search stays exact, only slower, out there.
+The sort touches only occupied cells, so its cost is O(N + M log M) for M occupied cells, whatever
+the domain's size (a tall fountain domain is mostly empty). The cell table holds (begin, end) per
+cell such that a row's span is two loads: begin[x] is the begin of the first occupied cell in
+x..x+2 reach of its row, end[x] the end of the last one in x-2 reach..x, so (begin[cx - reach],
+end[cx + reach]) is exactly the span of cells cx-reach..cx+reach (empty when it starts at or past its
+end). Each occupied cell writes those windows and clears them at the next sort; rows are padded by
+2 reach cells on each side in x, so windows never wrap into the next row and no lookup is clamped.
 """
 from __future__ import annotations
 
@@ -20,24 +24,40 @@ from numba import njit, prange
 
 
 @njit(cache=True, inline="always")
-def cell_of_point(x, y, z, lo, inv_cell, dims):
-    """Clamped cell coordinates of a point."""
+def cell_of_point(x, y, z, lo, inv_cell, dims, pad):
+    """Clamped cell coordinates of a point (x clamped to the unpadded cells pad..dims[0]-1-pad)."""
     cx = int(math.floor((x - lo[0]) * inv_cell))
     cy = int(math.floor((y - lo[1]) * inv_cell))
     cz = int(math.floor((z - lo[2]) * inv_cell))
-    cx = min(max(cx, 0), dims[0] - 1)
+    cx = min(max(cx, pad), dims[0] - 1 - pad)
     cy = min(max(cy, 0), dims[1] - 1)
     cz = min(max(cz, 0), dims[2] - 1)
     return cx, cy, cz
 
 
+#: begin of an empty cell in the table: larger than any index, so min() over a row skips it
+EMPTY = np.int32(2 ** 31 - 1)
+
+
 @njit(cache=True, inline="always")
-def row_span(cell_start, dims, cx, cy, cz, reach):
-    """Index range [start, end) of the sorted particles in cells (cx-reach..cx+reach, cy, cz)."""
-    x0 = max(cx - reach, 0)
-    x1 = min(cx + reach, dims[0] - 1)
+def row_span(span, dims, cx, cy, cz, reach):
+    """Index range [start, end) of the sorted particles in cells (cx-reach..cx+reach, cy, cz)
+    (start >= end when they are all empty)."""
     base = dims[0] * (cy + dims[1] * cz)
-    return cell_start[base + x0], cell_start[base + x1 + 1]
+    return span[base + cx - reach, 0], span[base + cx + reach, 1]
+
+
+@njit(cache=True)
+def first_at_or_after(sorted_cell, n, c):
+    """First sorted slot whose cell is >= c (binary search; n if none)."""
+    a, b = 0, n
+    while a < b:
+        m = (a + b) // 2
+        if sorted_cell[m] < c:
+            a = m + 1
+        else:
+            b = m
+    return a
 
 
 @njit(cache=True, inline="always")
@@ -58,28 +78,50 @@ def slab_gap(coord, c, lo, cell, count):
 
 
 @njit(cache=True, parallel=True)
-def _assign_cells(pos, n, lo, inv_cell, dims, cell):
+def _assign_cells(pos, n, lo, inv_cell, dims, pad, cell):
     for i in prange(n):
-        cx, cy, cz = cell_of_point(pos[i, 0], pos[i, 1], pos[i, 2], lo, inv_cell, dims)
+        cx, cy, cz = cell_of_point(pos[i, 0], pos[i, 1], pos[i, 2], lo, inv_cell, dims, pad)
         cell[i] = cx + dims[0] * (cy + dims[1] * cz)
 
 
 @njit(cache=True)
-def _counting_sort(cell, n, cell_start, cursor, order, sorted_cell):
-    """Stable counting sort: order[k] = index of the k-th particle in cell order."""
-    ncell = cursor.shape[0]
-    cell_start[:] = 0
-    for i in range(n):
-        cell_start[cell[i] + 1] += 1
-    for c in range(ncell):
-        cell_start[c + 1] += cell_start[c]
-    cursor[:] = cell_start[:ncell]
+def _sort_occupied(cell, n, span, occupied, m_prev, starts, window, order, sorted_cell):
+    """Stable sort of the n points by cell, touching only occupied cells and their row windows:
+    order[k] = index of the k-th point in cell order, and the table as in the module docstring.
+    Returns the number of occupied cells, listed in ``occupied`` (cleared at the next call)."""
+    for k in range(m_prev):
+        c = occupied[k]
+        for x in range(c - window, c + window + 1):
+            span[x, 0] = EMPTY
+            span[x, 1] = 0
+    m = 0
+    for i in range(n):  # count per cell in span[:, 1]; list each occupied cell once
+        c = cell[i]
+        if span[c, 1] == 0:
+            occupied[m] = c
+            m += 1
+        span[c, 1] += 1
+    occupied[:m].sort()  # nearly in order already: last step's order, which the caller keeps
+    starts[0] = 0
+    for k in range(m):
+        c = occupied[k]
+        starts[k + 1] = starts[k] + span[c, 1]
+        span[c, 1] = starts[k]  # cursor
     for i in range(n):
         c = cell[i]
-        k = cursor[c]
+        k = span[c, 1]
         order[k] = i
         sorted_cell[k] = c
-        cursor[c] = k + 1
+        span[c, 1] = k + 1
+    for k in range(m - 1, -1, -1):  # nearest occupied cell at or after x wins
+        c = occupied[k]
+        for x in range(c - window, c + 1):
+            span[x, 0] = starts[k]
+    for k in range(m):  # nearest occupied cell at or before x wins
+        c = occupied[k]
+        for x in range(c, c + window + 1):
+            span[x, 1] = starts[k + 1]
+    return m
 
 
 def choose_reach(lo, hi, support: float, particles: int) -> int:
@@ -99,19 +141,24 @@ class UniformGrid:
     (the search radius divided by ``reach``).
 
     After ``sort(pos, n)``: ``order`` maps sorted slot -> original index, ``cell`` holds the cell of
-    each sorted slot, and ``cell_start[c]:cell_start[c+1]`` is cell c's span in the sorted arrays.
+    each sorted slot (ascending), and ``row_span(span, dims, ...)`` gives the sorted range of a row of
+    cells. ``dims`` includes the x padding: cell x indices run pad..dims[0]-1-pad.
     """
 
     def __init__(self, lo, hi, cell_size: float, capacity: int, reach: int = 1):
-        self.lo = np.asarray(lo, dtype=np.float64)
-        self.hi = np.asarray(hi, dtype=np.float64)
         self.reach = int(reach)
+        self.pad = 2 * self.reach
         self.cell_size = float(cell_size)
         self.inv_cell = 1.0 / self.cell_size
+        self.lo = np.asarray(lo, dtype=np.float64).copy()
+        self.hi = np.asarray(hi, dtype=np.float64)
         self.dims = np.maximum(1, np.ceil((self.hi - self.lo) * self.inv_cell)).astype(np.int64)
-        ncell = int(np.prod(self.dims))
-        self.cell_start = np.zeros(ncell + 1, dtype=np.int32)
-        self._cursor = np.zeros(ncell, dtype=np.int32)
+        self.dims[0] += 2 * self.pad
+        self.lo[0] -= self.pad * self.cell_size
+        self.span = np.zeros((int(np.prod(self.dims)), 2), dtype=np.int32)
+        self.span[:, 0] = EMPTY
+        self.occupied_count = 0
+        self._occupied = np.zeros(0, dtype=np.int64)
         self._unsorted_cell = np.zeros(0, dtype=np.int64)
         self.order = np.zeros(0, dtype=np.int64)
         self.cell = np.zeros(0, dtype=np.int64)
@@ -119,11 +166,16 @@ class UniformGrid:
 
     @property
     def cell_count(self) -> int:
-        return self._cursor.shape[0]
+        """Cells of the domain (without the padding)."""
+        return (int(self.dims[0]) - 2 * self.pad) * int(self.dims[1]) * int(self.dims[2])
 
     def reserve(self, capacity: int) -> None:
         """Make room for ``capacity`` points (allocates only when growing)."""
         if capacity > self.order.shape[0]:
+            occupied = np.zeros(capacity, dtype=np.int64)
+            occupied[: self.occupied_count] = self._occupied[: self.occupied_count]
+            self._occupied = occupied
+            self._starts = np.zeros(capacity + 1, dtype=np.int32)
             self._unsorted_cell = np.zeros(capacity, dtype=np.int64)
             self.order = np.zeros(capacity, dtype=np.int64)
             self.cell = np.zeros(capacity, dtype=np.int64)
@@ -131,6 +183,7 @@ class UniformGrid:
     def sort(self, pos: np.ndarray, n: int) -> np.ndarray:
         """Bin the first ``n`` points and return ``order[:n]`` (sorted slot -> original index)."""
         self.reserve(n)
-        _assign_cells(pos, n, self.lo, self.inv_cell, self.dims, self._unsorted_cell)
-        _counting_sort(self._unsorted_cell, n, self.cell_start, self._cursor, self.order, self.cell)
+        _assign_cells(pos, n, self.lo, self.inv_cell, self.dims, self.pad, self._unsorted_cell)
+        self.occupied_count = _sort_occupied(self._unsorted_cell, n, self.span, self._occupied, self.occupied_count,
+                                             self._starts, self.pad, self.order, self.cell)
         return self.order[:n]

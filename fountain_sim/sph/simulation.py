@@ -208,6 +208,7 @@ class Simulation:
         if not self.uses_grid:
             return
         with self.timed("grid"):
+            self.walls.share_table(self.grid)
             order = self.grid.sort(self.pool.arrays["position"], self.pool.n)
             self.pool.reorder(order)
             self.count("grid")

@@ -66,7 +66,8 @@ def test_counting_sort_is_stable_and_cells_are_contiguous():
     for c in np.unique(cells)[:50]:
         members = order[cells == c]
         assert np.all(np.diff(members) > 0), "particles of one cell keep their input order"
-        assert grid.cell_start[c + 1] - grid.cell_start[c] == members.size
+        begin, end = grid.span[c]
+        assert end - begin == members.size and np.all(cells[begin:end] == c)
 
 
 def test_degenerate_grid_one_cell():
@@ -105,3 +106,44 @@ def test_density_and_wall_lists_match_brute_force(reach, layers):
     for i in range(n):
         assert set(lists.wall_nbr[i, :lists.wall_count[i]]) == set(np.nonzero(rw[i] < h)[0])
         assert sorted(lists.nbr[i, :lists.count[i]]) == sorted(set(np.nonzero(rf[i] < h)[0]) - {i})
+
+
+def test_sparse_domain_and_repeated_sorts_leave_no_stale_cells():
+    """A domain of 8 million cells holding a few hundred points (the sort touches only occupied cells
+    and their row windows), sorted again after the points moved, with fewer points and then more (the
+    table grows): each time every row span equals the sorted range of its cells, the rest of the table
+    reads empty, and every neighbour set is exact."""
+    from fountain_sim.sph.grid import EMPTY, row_span
+
+    rng = np.random.default_rng(5)
+    lo, hi, r = np.zeros(3), np.full(3, 20.0), 0.1
+    grid = UniformGrid(lo, hi, r, 100, 1)
+    assert grid.cell_count == 200 ** 3
+    lists = NeighbourLists(100, 2.0)
+    no_walls = BoundaryParticles(np.zeros((0, 3)), lo, hi, r, 1.0, 1000.0)
+    d = grid.dims
+    for n, centre in [(300, 3.0), (120, 11.0), (900, 3.05)]:
+        pts = centre + rng.normal(0.0, 0.15, (n, 3))
+        order = grid.sort(pts, n).copy()
+        p = np.ascontiguousarray(pts[order])
+        cells = grid.cell[:n]
+        assert np.all(np.diff(cells) >= 0)
+        occupied = np.unique(cells)
+        assert grid.occupied_count == occupied.size
+        windows = (occupied[:, None] + np.arange(-grid.pad, grid.pad + 1)).ravel()
+        rest = np.ones(grid.span.shape[0], bool)
+        rest[windows] = False
+        assert np.all(grid.span[rest, 0] == EMPTY) and np.all(grid.span[rest, 1] == 0)
+        for c in windows[::3]:  # every row of three cells around an occupied cell or next to one
+            cx, yz = c % d[0], c // d[0]
+            if not grid.pad + 1 <= cx <= d[0] - 2 - grid.pad:
+                continue
+            s, e = row_span(grid.span, d, cx, yz % d[1], yz // d[1], 1)
+            first, last = np.searchsorted(cells, [c - 1, c + 2])
+            assert (s, e) == (first, last) or (first == last and s >= e)
+        lists.reserve(n)
+        lists.density(p, np.ones(n), n, grid, no_walls, r, 0, np.zeros(n))
+        found = [set() for _ in range(n)]
+        for k in range(n):
+            found[order[k]] = set(order[lists.nbr[k, :lists.count[k]]])
+        assert found == brute_force(pts, r)
