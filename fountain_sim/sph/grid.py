@@ -127,10 +127,11 @@ def _sort_occupied(cell, n, span, occupied, m_prev, starts, window, order, sorte
 def choose_reach(lo, hi, support: float, particles: int) -> int:
     """2 (half-width cells: fewer candidates) when that grid has at most 8 cells per particle, else 1.
 
-    Sorting costs O(cells) per step (prefix sum over every cell): in a mostly empty domain (a long
-    dam-break tank, a tall fountain) the 8x more cells of half-width cells cost more than the ~20 %
-    of the density pass they save (measured at 32k particles: 5.7 ms more sorting for 2.5 ms less
-    density).
+    The sort does not depend on the cell count, but the lookups do: in a mostly empty domain (a long
+    dam-break tank, a tall fountain) the 8x larger cell table of half-width cells misses the cache,
+    and with each fluid pair visited once (density.py) the finer cells save little. Measured at 1
+    thread (2026-12-14): the 32k peer dam break 25.5 vs 30.3 ms per step at reach 1 vs 2, the
+    fountain 2.3 vs 2.5; the 3.4k hydrostatic tank (this rule picks 2) 4.6 vs 4.9 at reach 2 vs 1.
     """
     cells = np.prod(np.ceil((np.asarray(hi, float) - np.asarray(lo, float)) / (0.5 * support)))
     return 2 if cells <= 8 * max(particles, 1) else 1
