@@ -14,8 +14,9 @@ def brute_force(points, radius):
     return [set(np.nonzero(row)[0]) for row in close]
 
 
-def grid_neighbours(points, lo, hi, radius, reach=1):
-    """Neighbours as the engine finds them: grid sort, then the density pass that fills the lists."""
+def grid_neighbours(points, lo, hi, radius, reach=1, layers=None):
+    """Neighbours as the engine finds them: grid sort, then the density pass that fills the lists
+    (``layers``: the threads' slab thickness in cells; None: the engine's choice)."""
     n = len(points)
     grid = UniformGrid(lo, hi, radius / reach, n, reach)
     order = grid.sort(points, n).copy()
@@ -26,7 +27,7 @@ def grid_neighbours(points, lo, hi, radius, reach=1):
     lists.wall_width = 4
     lists.capacity = 0
     lists.reserve(n)
-    lists.density(sorted_pts, np.ones(n), n, grid, no_walls, radius, 0, np.zeros(n))
+    lists.density(sorted_pts, np.ones(n), n, grid, no_walls, radius, 0, np.zeros(n), layers)
     result = [set() for _ in points]
     for k in range(n):
         result[order[k]] = set(order[lists.nbr[k, :lists.count[k]]])
@@ -34,14 +35,18 @@ def grid_neighbours(points, lo, hi, radius, reach=1):
 
 
 @pytest.mark.parametrize("reach", [1, 2])
-def test_random_points_match_brute_force(reach):
+@pytest.mark.parametrize("slabs", ["one", "thinnest"])
+def test_random_points_match_brute_force(reach, slabs):
+    """Both slab layouts of the pair pass (one thread: one slab; more: slabs of ``reach`` layers)."""
     rng = np.random.default_rng(0)
     pts = rng.uniform(0.0, 1.0, (1500, 3))
-    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.07, reach)[0] == brute_force(pts, 0.07)
+    layers = 10 ** 6 if slabs == "one" else reach
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.07, reach, layers)[0] == brute_force(pts, 0.07)
 
 
 @pytest.mark.parametrize("reach", [1, 2])
-def test_points_on_cell_faces_domain_edges_and_outside(reach):
+@pytest.mark.parametrize("layers", [None, 1])
+def test_points_on_cell_faces_domain_edges_and_outside(reach, layers):
     """Exact cell-face coordinates, the domain faces, and points far outside the grid are all found."""
     rng = np.random.default_rng(1)
     r = 0.1
@@ -49,7 +54,7 @@ def test_points_on_cell_faces_domain_edges_and_outside(reach):
     jittered = faces + rng.choice([-1e-12, 0.0, 1e-12], faces.shape)
     outside = rng.uniform(-0.5, 1.5, (400, 3))                   # many outside [0, 1]^3
     pts = np.concatenate([faces, jittered, outside, rng.uniform(0, 1, (300, 3))])
-    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r, reach)[0] == brute_force(pts, r)
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r, reach, layers and reach)[0] == brute_force(pts, r)
 
 
 def test_counting_sort_is_stable_and_cells_are_contiguous():
@@ -61,9 +66,84 @@ def test_counting_sort_is_stable_and_cells_are_contiguous():
     for c in np.unique(cells)[:50]:
         members = order[cells == c]
         assert np.all(np.diff(members) > 0), "particles of one cell keep their input order"
-        assert grid.cell_start[c + 1] - grid.cell_start[c] == members.size
+        begin, end = grid.span[c]
+        assert end - begin == members.size and np.all(cells[begin:end] == c)
 
 
 def test_degenerate_grid_one_cell():
     pts = np.random.default_rng(3).uniform(0, 0.05, (50, 3))
     assert grid_neighbours(pts, [0, 0, 0], [0.05, 0.05, 0.05], 0.5)[0] == brute_force(pts, 0.5)
+
+
+@pytest.mark.parametrize("reach", [1, 2])
+@pytest.mark.parametrize("layers", [None, 1, 2])
+def test_density_and_wall_lists_match_brute_force(reach, layers):
+    """Density (each fluid pair visited once, added to both) and the wall lists, against direct sums,
+    with particles and walls inside and outside the grid."""
+    from fountain_sim.sph.kernels import kernel_values
+
+    rng = np.random.default_rng(4)
+    lo, hi, h = np.zeros(3), np.ones(3), 0.09
+    pts = np.concatenate([rng.uniform(-0.2, 1.2, (700, 3)), rng.uniform(0.4, 0.6, (500, 3))])
+    floor = np.c_[rng.uniform(0.0, 1.0, (300, 2)), np.zeros(300)]
+    walls = np.concatenate([rng.uniform(-0.2, 1.2, (600, 3)), floor])
+    n = len(pts)
+    grid = UniformGrid(lo, hi, h / reach, n, reach)
+    order = grid.sort(pts, n).copy()
+    p = np.ascontiguousarray(pts[order])
+    mass = rng.uniform(0.5, 1.5, n)
+    b = BoundaryParticles(walls, lo, hi, h, 1.0, 1000.0, reach)
+    b.psi[:] = rng.uniform(0.5, 1.5, b.n)
+    lists = NeighbourLists(n, 2.0)
+    rho = np.zeros(n)
+    lists.density(p, mass, n, grid, b, h, 0, rho, layers and layers * reach)
+
+    rf = np.sqrt(((p[:, None] - p[None]) ** 2).sum(-1))
+    rw = np.sqrt(((p[:, None] - b.position[None]) ** 2).sum(-1))
+    wf = kernel_values(rf.ravel(), h, 0).reshape(rf.shape)
+    ww = kernel_values(rw.ravel(), h, 0).reshape(rw.shape)
+    np.testing.assert_allclose(rho, wf @ mass + ww @ b.psi, rtol=1e-12)
+    for i in range(n):
+        assert set(lists.wall_nbr[i, :lists.wall_count[i]]) == set(np.nonzero(rw[i] < h)[0])
+        assert sorted(lists.nbr[i, :lists.count[i]]) == sorted(set(np.nonzero(rf[i] < h)[0]) - {i})
+
+
+def test_sparse_domain_and_repeated_sorts_leave_no_stale_cells():
+    """A domain of 8 million cells holding a few hundred points (the sort touches only occupied cells
+    and their row windows), sorted again after the points moved, with fewer points and then more (the
+    table grows): each time every row span equals the sorted range of its cells, the rest of the table
+    reads empty, and every neighbour set is exact."""
+    from fountain_sim.sph.grid import EMPTY, row_span
+
+    rng = np.random.default_rng(5)
+    lo, hi, r = np.zeros(3), np.full(3, 20.0), 0.1
+    grid = UniformGrid(lo, hi, r, 100, 1)
+    assert grid.cell_count == 200 ** 3
+    lists = NeighbourLists(100, 2.0)
+    no_walls = BoundaryParticles(np.zeros((0, 3)), lo, hi, r, 1.0, 1000.0)
+    d = grid.dims
+    for n, centre in [(300, 3.0), (120, 11.0), (900, 3.05)]:
+        pts = centre + rng.normal(0.0, 0.15, (n, 3))
+        order = grid.sort(pts, n).copy()
+        p = np.ascontiguousarray(pts[order])
+        cells = grid.cell[:n]
+        assert np.all(np.diff(cells) >= 0)
+        occupied = np.unique(cells)
+        assert grid.occupied_count == occupied.size
+        windows = (occupied[:, None] + np.arange(-grid.pad, grid.pad + 1)).ravel()
+        rest = np.ones(grid.span.shape[0], bool)
+        rest[windows] = False
+        assert np.all(grid.span[rest, 0] == EMPTY) and np.all(grid.span[rest, 1] == 0)
+        for c in windows[::3]:  # every row of three cells around an occupied cell or next to one
+            cx, yz = c % d[0], c // d[0]
+            if not grid.pad + 1 <= cx <= d[0] - 2 - grid.pad:
+                continue
+            s, e = row_span(grid.span, d, cx, yz % d[1], yz // d[1], 1)
+            first, last = np.searchsorted(cells, [c - 1, c + 2])
+            assert (s, e) == (first, last) or (first == last and s >= e)
+        lists.reserve(n)
+        lists.density(p, np.ones(n), n, grid, no_walls, r, 0, np.zeros(n))
+        found = [set() for _ in range(n)]
+        for k in range(n):
+            found[order[k]] = set(order[lists.nbr[k, :lists.count[k]]])
+        assert found == brute_force(pts, r)
