@@ -11,8 +11,19 @@ every that many steps) when it is > 0. Particles due within one step leave at ev
 instants of that step, so each starts where it would be had it left at its instant.
 
 No-overlap rule (the report's "explosive aspect"): a particle is placed only if no particle lies
-within ``clearance x spacing`` of its start point; otherwise that emission waits for a later step
-(at most about one step of backlog is kept, so a blocked nozzle never bursts).
+within ``clearance x spacing`` of its start point and, where the scene computes summation density,
+only if placing it makes neither its own density nor any neighbour's exceed the rest density;
+otherwise that emission waits for a later step (at most about one step of backlog is kept, so a
+blocked nozzle never bursts). ``clearance`` 0 turns the rule off.
+
+The density half is what keeps the placement from storing elastic energy: the pressure clamp lets the
+fast storey pass through the slow one, so the jet carries clumps of near-coincident particles just
+under rest density, and a particle put half a spacing from one compressed it. Measured on the
+fountain at 0.05 m spacing with stiffness x100: one placement stored 10 J of elastic energy (the
+whole jet had 34 J of kinetic energy; with the nozzle at 0.4 m, 159 J against 52 J), released within
+a few steps as fireworks; a smaller step does not help (at CFL 0.1 it still broke the energy budget).
+A clearance of one spacing avoids it too, but throttles the default fountain from 299 to 195
+particles in its first second; the density check leaves it at 299.
 """
 from __future__ import annotations
 
@@ -23,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from ..settings import Setting
+from .kernels import kernel_w
 from .state import EMITTED
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -44,6 +56,30 @@ def _near(pos, n, px, py, pz, radius, out):
     return count
 
 
+@njit(cache=True)
+def _place_density(cpos, crho, cmass, nc, wpos, wpsi, wrows, nw, px, py, pz, m, h, kind, limit):
+    """Summation density [kg/m^3] a particle of mass ``m`` [kg] placed at p would have (itself, the
+    nc fluid candidates, the nw wall rows ``wrows``), or -1 if it or any candidate (whose density is
+    ``crho``) would exceed ``limit``; when it fits, its share is added to ``crho``."""
+    rho = m * kernel_w(0.0, h, kind)
+    for k in range(nc):
+        w = kernel_w(math.sqrt((cpos[k, 0] - px) ** 2 + (cpos[k, 1] - py) ** 2 + (cpos[k, 2] - pz) ** 2), h, kind)
+        if w > 0.0:
+            if crho[k] + m * w > limit:
+                return -1.0
+            rho += cmass[k] * w
+    for k in range(nw):
+        b = wrows[k]
+        rho += wpsi[b] * kernel_w(math.sqrt((wpos[b, 0] - px) ** 2 + (wpos[b, 1] - py) ** 2 + (wpos[b, 2] - pz) ** 2),
+                                  h, kind)
+    if rho > limit:
+        return -1.0
+    for k in range(nc):
+        crho[k] += m * kernel_w(math.sqrt((cpos[k, 0] - px) ** 2 + (cpos[k, 1] - py) ** 2 + (cpos[k, 2] - pz) ** 2),
+                                h, kind)
+    return rho
+
+
 class FountainEmitter:
     name = "emitter"
     SETTINGS = (
@@ -63,7 +99,8 @@ class FountainEmitter:
                 "the report's rule: one particle every this many steps (0: use emitter.rate)",
                 minimum=0, maximum=1000000),
         Setting("emitter.clearance", "float", 0.5,
-                "no particle is placed closer than this many particle spacings to another",
+                "no particle is placed closer than this many particle spacings to another, nor where it would "
+                "compress the fluid past rest density (0: no such rule)",
                 minimum=0.0, maximum=4.0),
     )
     MAX_NEAR = 256
@@ -74,6 +111,11 @@ class FountainEmitter:
         self.angle = 0.0
         self.backlog = 0.0  # particles due but not yet placed
         self._near = np.zeros(self.MAX_NEAR, dtype=np.int64)
+        self._near_wall = np.zeros(self.MAX_NEAR, dtype=np.int64)
+        # fluid candidates of the density check (near rows, then this step's placements)
+        self._cpos = np.zeros((2 * self.MAX_NEAR, 3))
+        self._crho = np.zeros(2 * self.MAX_NEAR)
+        self._cmass = np.zeros(2 * self.MAX_NEAR)
 
     def on_change(self, key: str, value) -> None:
         if key == "emitter.speeds":
@@ -100,8 +142,22 @@ class FountainEmitter:
         spread, jitter = v["emitter.spread"], v["emitter.jitter"]
         clearance = v["emitter.clearance"] * sim.spacing
         st = sim.pool
-        reach = clearance + dt * (max(speeds) + spread + jitter)
+        travel = dt * (max(speeds) + spread + jitter)
+        dense = clearance > 0.0 and sim.uses_grid  # the density half of the rule
+        reach = max(clearance, sim.support if dense else 0.0) + travel
         count = _near(st.arrays["position"], st.n, px, py, pz, reach, self._near)
+        nc = nw = 0
+        if dense:
+            if count == self.MAX_NEAR:  # that many within two spacings: far denser than rest
+                return 0
+            a = st.arrays
+            rows = self._near[:count]
+            self._cpos[:count] = a["position"][rows]
+            self._crho[:count] = a["density"][rows]  # of the step's start: the jet moved < 1 % of a spacing
+            self._cmass[:count] = a["mass"][rows]
+            nc = count
+            walls = sim.walls
+            nw = _near(walls.position, walls.n, px, py, pz, sim.support + travel, self._near_wall)
         placed = 0
         for k in range(due):
             a = self.angle
@@ -111,6 +167,14 @@ class FountainEmitter:
             p = (px + vel[0] * lead, py + vel[1] * lead, pz + vel[2] * lead)
             if clearance > 0.0 and self._blocked(p, clearance, count, placed):
                 break
+            if dense:
+                rho = -1.0 if nc == self._crho.size else _place_density(
+                    self._cpos, self._crho, self._cmass, nc, sim.walls.position, sim.walls.psi, self._near_wall, nw,
+                    p[0], p[1], p[2], sim.particle_mass, sim.support, sim.kernel, v["fluid.rest_density"])
+                if rho < 0.0:
+                    break
+                self._cpos[nc], self._crho[nc], self._cmass[nc] = p, rho, sim.particle_mass
+                nc += 1
             st.append(p, vel, sim.particle_mass, EMITTED)
             placed += 1
             self.storey = (self.storey + 1) % len(speeds)

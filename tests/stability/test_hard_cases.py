@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from stability_cases import PRESSURE_SOLVERS, make, rows_by_id, run
-from fountain_sim.sph.invariants import Invariants
+from fountain_sim.sph.invariants import Invariants, refresh_density
 
 ENERGY_REL_TOL = 0.02
 SPACING = 0.05
@@ -120,19 +120,12 @@ def controller_bound(sim) -> float:
     return sim.get("time.cfl") * sim.spacing / (c + vmax) if c + vmax > 0 else math.inf
 
 
-STIFF_EMISSION_BUG = (
-    "engine: the emitter's default clearance (0.5 spacing) places a particle 0.6 spacing from the one before; in "
-    "a fluid 100x stiffer that overlap is a stiff spring the step at CFL 0.4 integrates badly: at t = 0.110 s one "
-    "particle is kicked from 9 to 15 m/s and 12 J (15 % of the budget) appear from nowhere in 5 steps. With "
-    "emitter.clearance = 1.0 the same run stays within 2 %. Fix: clearance of about one spacing by default, or a "
-    "time-step bound from the closest pair (dt <= cfl * r_min / c)")
-
-
 @pytest.mark.parametrize("solver", ["wcsph"])  # stiffness is WCSPH's; DFSPH is incompressible
-@pytest.mark.parametrize("clearance", [
-    pytest.param(0.5, marks=pytest.mark.xfail(strict=True, reason=STIFF_EMISSION_BUG)), 1.0])
+@pytest.mark.parametrize("clearance", [0.5, 1.0])
 def test_stiff_fluid_at_the_controllers_step(solver, clearance):
-    """Stiffness x 100 (speed of sound 10x): the controller shrinks dt 10x and the fountain runs clean."""
+    """Stiffness x 100 (speed of sound 10x): the controller shrinks dt 10x and the fountain runs clean.
+    (At the default clearance this broke the energy budget by 12 J within 5 steps at t = 0.11 s before the
+    emitter checked density: it had put a particle where it compressed a clump of the jet.)"""
     sim = fountain(solver)
     sim = fountain(solver, **{"fluid.stiffness": 100.0 * sim.get("fluid.stiffness"), "emitter.clearance": clearance})
     inv = checked(sim, density_bound=FOUNTAIN_DENSITY)
@@ -142,6 +135,30 @@ def test_stiff_fluid_at_the_controllers_step(solver, clearance):
         assert 0.0 < dt <= bound * (1 + 1e-9)
         inv.check()
     assert sim.stats()["rollbacks"] == 0
+
+
+def test_emission_never_compresses_the_fluid(solver):
+    """The emitter's no-overlap rule: a particle is placed only where it leaves its own density and its
+    neighbours' at or below rest density, so a placement stores no elastic energy. The fast storey
+    passes through the slow one (pressure is clamped at 0), so the jet carries clumps just under rest
+    density; with stiffness x 100 a particle placed half a spacing from one stored up to 159 J (nozzle at
+    0.4 m). Neighbours are checked against their density of the step's start: 1 % slack for that."""
+    sim = fountain(solver, **{"emitter.position": [0.0, 0.0, 0.4]})
+    if solver == "wcsph":
+        sim = fountain(solver, **{"fluid.stiffness": 100.0 * sim.get("fluid.stiffness"),
+                                  "emitter.position": [0.0, 0.0, 0.4]})
+    rho0, h = sim.get("fluid.rest_density"), sim.support
+    fresh_seen = 0
+    while sim.time < 0.2:
+        assert sim.step() > 0.0
+        refresh_density(sim)
+        st = sim.state
+        for i in np.nonzero(st.age == 0.0)[0]:
+            fresh_seen += 1
+            assert st.density[i] <= rho0 * (1 + 1e-9), f"t={sim.time:.4f} s: placed at {st.density[i]:.1f} kg/m^3"
+            near = np.linalg.norm(st.positions - st.positions[i], axis=1) < h
+            assert st.density[near].max() <= 1.01 * rho0, f"t={sim.time:.4f} s: a neighbour compressed"
+    assert fresh_seen > 20
 
 
 def test_a_step_ten_times_too_large_is_capped(solver):
