@@ -9,7 +9,8 @@ fluid:
   support_factor: 2.0
   stiffness: 85000.0        # Tait B [Pa]: sound speed 24 m/s = 10 x sqrt(2 g d)
   eos: tait
-artificial_viscosity: {alpha: 0.5}      # strong damping: this case is about the state at rest
+artificial_viscosity: {alpha: 0.5}      # strong damping: this case is about the state at rest; it acts on
+                                        # fluid-wall pairs too (walls: 1), or the mirrored wall pressure pumps bursts
 solver: wcsph
 effects: [gravity, artificial_viscosity]
 time: {cfl: 0.4, dt_max: 0.002}

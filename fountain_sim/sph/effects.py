@@ -116,9 +116,11 @@ class Viscosity(Effect):
 
 
 @njit(cache=True, parallel=True)
-def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, alpha, c0, hs, acc):
+def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, alpha, c0, hs,
+                          bpos, bpsi, wnbr, wnbr_count, wall_alpha, acc):
     """Monaghan (1992) eq. 4.1 with beta = 0: a_i -= sum_j m_j Pi_ij grad W_ij,
-    Pi_ij = -alpha c0 mu_ij / rho_ij for approaching pairs, mu_ij = hs v_ij.x_ij / (r^2 + 0.01 hs^2)."""
+    Pi_ij = -alpha c0 mu_ij / rho_ij for approaching pairs, mu_ij = hs v_ij.x_ij / (r^2 + 0.01 hs^2);
+    and the same with the walls (at rest, psi_b for m_j, rho_i for rho_ij) at ``wall_alpha``."""
     eps = 0.01 * hs * hs
     for i in prange(n):
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
@@ -139,6 +141,20 @@ def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, a
                 ax -= f * d0
                 ay -= f * d1
                 az -= f * d2
+        if wall_alpha > 0.0:
+            for k in range(wnbr_count[i]):
+                j = wnbr[i, k]
+                d0 = xi - bpos[j, 0]
+                d1 = yi - bpos[j, 1]
+                d2 = zi - bpos[j, 2]
+                vx = vel[i, 0] * d0 + vel[i, 1] * d1 + vel[i, 2] * d2
+                if vx < 0.0:
+                    r2 = d0 * d0 + d1 * d1 + d2 * d2
+                    mu = hs * vx / (r2 + eps)
+                    f = bpsi[j] * (-wall_alpha * c0 * mu / density[i]) * kernel_grad_factor(math.sqrt(r2), h, kind)
+                    ax -= f * d0
+                    ay -= f * d1
+                    az -= f * d2
         acc[i, 0] += ax
         acc[i, 1] += ay
         acc[i, 2] += az
@@ -146,12 +162,22 @@ def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, a
 
 class ArtificialViscosity(Effect):
     """Monaghan's artificial viscosity: damps approaching pairs only; the usual WCSPH stabiliser
-    (alpha ~ 0.01-0.1). Uses the solver's speed of sound."""
+    (alpha ~ 0.01-0.1). Uses the solver's speed of sound.
+
+    It acts on fluid-wall pairs too, at ``alpha x walls`` (as DualSPHysics' ViscoBoundFactor, default 1
+    there as here): the wall pressure is mirrored from the fluid particle (solvers/wcsph.py), which
+    supports water at rest with the right force but is not the gradient of any energy, so it pumps
+    energy into motion relative to the wall. Fluid-fluid damping alone did not hold that: the 0.05 m tank
+    at alpha 0.5 burst to 0.63 m/s at t = 11 s (0.31 m/s after 15 s); with the wall pairs damped too it
+    stays under 0.031 m/s after the first second (0.012 m/s after 15 s). The price is a drag on fluid
+    sliding along a wall (approaching pairs ahead of it); ``walls`` 0 gives free-slip walls."""
 
     name = "artificial_viscosity"
     needs_neighbours = True
     SETTINGS = (Setting("artificial_viscosity.alpha", "float", 0.05, "Monaghan alpha (dimensionless)",
-                        minimum=0.0, maximum=10.0),)
+                        minimum=0.0, maximum=10.0),
+                Setting("artificial_viscosity.walls", "float", 1.0,
+                        "factor on alpha for fluid-wall pairs (0: free-slip walls)", minimum=0.0, maximum=10.0))
 
     def accelerate(self) -> None:
         sim = self.sim
@@ -159,9 +185,11 @@ class ArtificialViscosity(Effect):
         c0 = sim.solver.sound_speed()
         if alpha == 0.0 or c0 == 0.0:
             return
-        a, nl = sim.pool.arrays, sim.neighbours
+        a, nl, b = sim.pool.arrays, sim.neighbours, sim.walls
         _artificial_viscosity(a["position"], a["velocity"], a["mass"], a["density"], sim.pool.n, nl.nbr,
-                              nl.count, sim.support, sim.kernel, alpha, c0, 0.5 * sim.support, a["acceleration"])
+                              nl.count, sim.support, sim.kernel, alpha, c0, 0.5 * sim.support,
+                              b.position, b.psi, nl.wall_nbr, nl.wall_count,
+                              alpha * sim.values["artificial_viscosity.walls"], a["acceleration"])
         sim.count(self.name)
 
 

@@ -279,9 +279,6 @@ DFSPH_TANK_BUG = ("engine (DFSPH): the tank at rest gains energy: +0.4 J by 0.5 
                   "0.0375 m: +10 J, 2 m/s). Smaller steps make it worse (dt_max 1 ms: +42 J, 0.5 ms: +77 J at "
                   "2.5 s): a per-step correction that does not vanish at rest. WCSPH holds the same tank within "
                   "its energy budget")
-WCSPH_REST_BUG = ("engine (WCSPH): the tank never settles at 0.05 m spacing: its energy stays bounded (below the "
-                  "initial), but bursts of 0.26-0.4 m/s (11-16 % of sqrt(2 g d)) recur throughout the 20 s and "
-                  "particles wander 3 spacings from their start")
 
 
 def solvers_with(bugs: dict):
@@ -297,14 +294,46 @@ def test_hydrostatic_tank_20_s_energy_stays_bounded(solver):
     assert abs(out["drift"]) < 0.01, out["drift"]
 
 
-@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG, "wcsph": WCSPH_REST_BUG}))
+@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG}))
 def test_hydrostatic_tank_20_s_stays_at_rest(solver):
     """Still water stays still: after the first second no particle moves faster than 10 % of the
-    free-fall speed sqrt(2 g d), and over the last 5 s none faster than 2 % of it."""
+    free-fall speed sqrt(2 g d), and over the last 5 s none faster than 2 % of it. (WCSPH burst to
+    0.63 m/s at t = 11 s while its artificial viscosity damped fluid-fluid pairs only: the mirrored wall
+    pressure pumps energy into motion at the walls; effects.ArtificialViscosity.)"""
     out = tank_20_s(solver)
     assert out["failure"] is None, out["failure"]
     assert out["fastest"] < 0.1 * FREE_FALL, f"t={out['fastest_at']:.2f} s: {out['fastest']:.3g} m/s in still water"
     assert out["late"] < 0.02 * FREE_FALL, f"still moving at {out['late']:.3g} m/s after 15 s"
+
+
+def wall_damping(sim, velocity) -> np.ndarray:
+    """The part of the artificial-viscosity acceleration [m/s^2] that comes from the walls, with every
+    particle moving at ``velocity``."""
+    sim.update_neighbours()
+    sim.compute_density()
+    sim.state.velocities[:] = velocity
+    av = next(e for e in sim.effects if e.name == "artificial_viscosity")
+    acc = sim.pool.arrays["acceleration"][:sim.pool.n]
+    out = []
+    for walls in (1.0, 0.0):
+        sim.set("artificial_viscosity.walls", walls)
+        acc[:] = 0.0
+        av.accelerate()
+        out.append(acc.copy())
+    return out[0] - out[1]
+
+
+def test_artificial_viscosity_damps_motion_into_the_walls():
+    """Fluid moving down into the tank's floor (and along its walls) is braked by the wall pairs of the
+    artificial viscosity, and only where a wall is within reach; at rest, nothing."""
+    sim = tank("wcsph")
+    diff = wall_damping(sim, [0.0, 0.0, -0.1])
+    near = sim.neighbours.wall_count[:sim.pool.n] > 0
+    assert near.any() and (~near).any()
+    assert (diff[near, 2] > 0.0).all() and not diff[~near].any()
+    mass = sim.pool.arrays["mass"][:sim.pool.n]
+    assert float(np.dot(mass, diff @ [0.0, 0.0, -0.1])) < 0.0  # it takes energy out
+    assert not wall_damping(sim, [0.0, 0.0, 0.0]).any()
 
 
 # ------------------------------------------------------------------------------ 7. zero gravity, edges
