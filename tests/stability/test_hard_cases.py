@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from stability_cases import PRESSURE_SOLVERS, make, rows_by_id, run
-from fountain_sim.sph.invariants import Invariants
+from fountain_sim.sph.invariants import Invariants, refresh_density
 
 ENERGY_REL_TOL = 0.02
 SPACING = 0.05
@@ -120,19 +120,12 @@ def controller_bound(sim) -> float:
     return sim.get("time.cfl") * sim.spacing / (c + vmax) if c + vmax > 0 else math.inf
 
 
-STIFF_EMISSION_BUG = (
-    "engine: the emitter's default clearance (0.5 spacing) places a particle 0.6 spacing from the one before; in "
-    "a fluid 100x stiffer that overlap is a stiff spring the step at CFL 0.4 integrates badly: at t = 0.110 s one "
-    "particle is kicked from 9 to 15 m/s and 12 J (15 % of the budget) appear from nowhere in 5 steps. With "
-    "emitter.clearance = 1.0 the same run stays within 2 %. Fix: clearance of about one spacing by default, or a "
-    "time-step bound from the closest pair (dt <= cfl * r_min / c)")
-
-
 @pytest.mark.parametrize("solver", ["wcsph"])  # stiffness is WCSPH's; DFSPH is incompressible
-@pytest.mark.parametrize("clearance", [
-    pytest.param(0.5, marks=pytest.mark.xfail(strict=True, reason=STIFF_EMISSION_BUG)), 1.0])
+@pytest.mark.parametrize("clearance", [0.5, 1.0])
 def test_stiff_fluid_at_the_controllers_step(solver, clearance):
-    """Stiffness x 100 (speed of sound 10x): the controller shrinks dt 10x and the fountain runs clean."""
+    """Stiffness x 100 (speed of sound 10x): the controller shrinks dt 10x and the fountain runs clean.
+    (At the default clearance this broke the energy budget by 12 J within 5 steps at t = 0.11 s before the
+    emitter checked density: it had put a particle where it compressed a clump of the jet.)"""
     sim = fountain(solver)
     sim = fountain(solver, **{"fluid.stiffness": 100.0 * sim.get("fluid.stiffness"), "emitter.clearance": clearance})
     inv = checked(sim, density_bound=FOUNTAIN_DENSITY)
@@ -142,6 +135,30 @@ def test_stiff_fluid_at_the_controllers_step(solver, clearance):
         assert 0.0 < dt <= bound * (1 + 1e-9)
         inv.check()
     assert sim.stats()["rollbacks"] == 0
+
+
+def test_emission_never_compresses_the_fluid(solver):
+    """The emitter's no-overlap rule: a particle is placed only where it leaves its own density and its
+    neighbours' at or below rest density, so a placement stores no elastic energy. The fast storey
+    passes through the slow one (pressure is clamped at 0), so the jet carries clumps just under rest
+    density; with stiffness x 100 a particle placed half a spacing from one stored up to 159 J (nozzle at
+    0.4 m). Neighbours are checked against their density of the step's start: 1 % slack for that."""
+    sim = fountain(solver, **{"emitter.position": [0.0, 0.0, 0.4]})
+    if solver == "wcsph":
+        sim = fountain(solver, **{"fluid.stiffness": 100.0 * sim.get("fluid.stiffness"),
+                                  "emitter.position": [0.0, 0.0, 0.4]})
+    rho0, h = sim.get("fluid.rest_density"), sim.support
+    fresh_seen = 0
+    while sim.time < 0.2:
+        assert sim.step() > 0.0
+        refresh_density(sim)
+        st = sim.state
+        for i in np.nonzero(st.age == 0.0)[0]:
+            fresh_seen += 1
+            assert st.density[i] <= rho0 * (1 + 1e-9), f"t={sim.time:.4f} s: placed at {st.density[i]:.1f} kg/m^3"
+            near = np.linalg.norm(st.positions - st.positions[i], axis=1) < h
+            assert st.density[near].max() <= 1.01 * rho0, f"t={sim.time:.4f} s: a neighbour compressed"
+    assert fresh_seen > 20
 
 
 def test_a_step_ten_times_too_large_is_capped(solver):
@@ -262,9 +279,6 @@ DFSPH_TANK_BUG = ("engine (DFSPH): the tank at rest gains energy: +0.4 J by 0.5 
                   "0.0375 m: +10 J, 2 m/s). Smaller steps make it worse (dt_max 1 ms: +42 J, 0.5 ms: +77 J at "
                   "2.5 s): a per-step correction that does not vanish at rest. WCSPH holds the same tank within "
                   "its energy budget")
-WCSPH_REST_BUG = ("engine (WCSPH): the tank never settles at 0.05 m spacing: its energy stays bounded (below the "
-                  "initial), but bursts of 0.26-0.4 m/s (11-16 % of sqrt(2 g d)) recur throughout the 20 s and "
-                  "particles wander 3 spacings from their start")
 
 
 def solvers_with(bugs: dict):
@@ -280,14 +294,46 @@ def test_hydrostatic_tank_20_s_energy_stays_bounded(solver):
     assert abs(out["drift"]) < 0.01, out["drift"]
 
 
-@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG, "wcsph": WCSPH_REST_BUG}))
+@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG}))
 def test_hydrostatic_tank_20_s_stays_at_rest(solver):
     """Still water stays still: after the first second no particle moves faster than 10 % of the
-    free-fall speed sqrt(2 g d), and over the last 5 s none faster than 2 % of it."""
+    free-fall speed sqrt(2 g d), and over the last 5 s none faster than 2 % of it. (WCSPH burst to
+    0.63 m/s at t = 11 s while its artificial viscosity damped fluid-fluid pairs only: the mirrored wall
+    pressure pumps energy into motion at the walls; effects.ArtificialViscosity.)"""
     out = tank_20_s(solver)
     assert out["failure"] is None, out["failure"]
     assert out["fastest"] < 0.1 * FREE_FALL, f"t={out['fastest_at']:.2f} s: {out['fastest']:.3g} m/s in still water"
     assert out["late"] < 0.02 * FREE_FALL, f"still moving at {out['late']:.3g} m/s after 15 s"
+
+
+def wall_damping(sim, velocity) -> np.ndarray:
+    """The part of the artificial-viscosity acceleration [m/s^2] that comes from the walls, with every
+    particle moving at ``velocity``."""
+    sim.update_neighbours()
+    sim.compute_density()
+    sim.state.velocities[:] = velocity
+    av = next(e for e in sim.effects if e.name == "artificial_viscosity")
+    acc = sim.pool.arrays["acceleration"][:sim.pool.n]
+    out = []
+    for walls in (1.0, 0.0):
+        sim.set("artificial_viscosity.walls", walls)
+        acc[:] = 0.0
+        av.accelerate()
+        out.append(acc.copy())
+    return out[0] - out[1]
+
+
+def test_artificial_viscosity_damps_motion_into_the_walls():
+    """Fluid moving down into the tank's floor (and along its walls) is braked by the wall pairs of the
+    artificial viscosity, and only where a wall is within reach; at rest, nothing."""
+    sim = tank("wcsph")
+    diff = wall_damping(sim, [0.0, 0.0, -0.1])
+    near = sim.neighbours.wall_count[:sim.pool.n] > 0
+    assert near.any() and (~near).any()
+    assert (diff[near, 2] > 0.0).all() and not diff[~near].any()
+    mass = sim.pool.arrays["mass"][:sim.pool.n]
+    assert float(np.dot(mass, diff @ [0.0, 0.0, -0.1])) < 0.0  # it takes energy out
+    assert not wall_damping(sim, [0.0, 0.0, 0.0]).any()
 
 
 # ------------------------------------------------------------------------------ 7. zero gravity, edges
