@@ -209,17 +209,28 @@ def wall_surfaces(items: list[dict]) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, parallel=True)
-def collide(pos, vel, n, dt, planes, cylinders):
+def collide(pos, vel, n, dt, planes, cylinders, pressure, gap):
     """Stop particles that crossed a wall surface during the last step (old position x - dt v).
 
     Boundary particles repel only compressed fluid (pressure is clamped at 0), so a lone spray
     particle, whose density stays below rho0 even at a wall, would pass straight through. Here such
-    a particle is put back on the side it came from, a hair off the surface, with its normal
-    velocity removed (inelastic, free slip). Returns the number of such corrections.
+    a particle is put back on the side it came from with its normal velocity removed (inelastic, free
+    slip). Returns the number of such corrections.
+
+    A particle without pressure (``pressure`` <= 0: no wall force holds it) is stopped ``gap`` [m] off
+    the surface, where the centre of fluid resting on the wall sits (half a spacing), when it crosses
+    that level or the surface; others a hair off the surface. Stopped on the surface itself, a spray
+    particle sat half a spacing deeper in the wall shell than its neighbours would: when the flow
+    arrived, the wall's share of its density compressed it 4-5 % more than them and the pressure shot
+    it off the floor (WCSPH dam break at a/12: 9.5 m/s upward, twice the column's free-fall speed; with
+    the gap 4.2 m/s; a/32: 16 m/s, out of the domain). The count then includes a film sliding on a wall
+    at the gap (a/12, 0.7 s: 157k instead of 27k corrections).
     """
     count = 0
     eps = 1e-6
     for i in prange(n):
+        g = gap if pressure[i] <= 0.0 else 0.0
+        stop = max(g, eps)
         # faces are widened by this step's travel, so a particle crossing an edge or a corner of two
         # faces (where it may cross each plane just beside the other face) is caught by one of them
         margin = dt * math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2) + 1e-9
@@ -228,9 +239,12 @@ def collide(pos, vel, n, dt, planes, cylinders):
             off = planes[k, 1]
             new = pos[i, axis] - off
             old = new - dt * vel[i, axis]
-            if (old >= 0.0) == (new >= 0.0):
+            side = 1.0 if old >= 0.0 else -1.0
+            d_old = side * old
+            d_new = side * new
+            if not (d_new < 0.0 <= d_old or d_new < g <= d_old):
                 continue
-            f = old / (old - new)  # fraction of the step at which it crossed
+            f = (d_old - min(g, d_old)) / (d_old - d_new)  # fraction of the step at which it crossed
             inside = False
             if planes[k, 2] == 0.0:
                 u = 1 if axis == 0 else 0
@@ -245,7 +259,7 @@ def collide(pos, vel, n, dt, planes, cylinders):
                 rr = planes[k, 5] + margin
                 inside = px * px + py * py <= rr * rr
             if inside:
-                pos[i, axis] = off + (eps if old >= 0.0 else -eps)
+                pos[i, axis] = off + side * stop
                 vel[i, axis] = 0.0
                 count += 1
         for k in range(cylinders.shape[0]):
@@ -259,9 +273,12 @@ def collide(pos, vel, n, dt, planes, cylinders):
             oy = dy - dt * vel[i, 1]
             rn = math.sqrt(dx * dx + dy * dy)
             ro = math.sqrt(ox * ox + oy * oy)
-            if (ro >= r) == (rn >= r) or rn == 0.0:
+            side = 1.0 if ro >= r else -1.0
+            d_old = side * (ro - r)
+            d_new = side * (rn - r)
+            if not (d_new < 0.0 <= d_old or d_new < g <= d_old) or rn == 0.0:
                 continue
-            target = r + eps if ro >= r else r - eps
+            target = r + side * min(stop, r if side < 0.0 else stop)
             nx = dx / rn
             ny = dy / rn
             pos[i, 0] = cylinders[k, 0] + nx * target

@@ -10,10 +10,10 @@ BASIN = [{"type": "basin", "center": [0, 0, 0], "radius": 0.5, "height": 0.3},
          {"type": "nozzle", "position": [0, 0, 0.2], "radius": 0.05, "height": 0.2}]
 
 
-def run_guard(items, pos, vel, dt=1e-3):
+def run_guard(items, pos, vel, dt=1e-3, pressure=0.0, gap=0.0):
     planes, cylinders = wall_surfaces(items)
     pos, vel = np.array(pos, float), np.array(vel, float)
-    count = collide(pos, vel, len(pos), dt, planes, cylinders)
+    count = collide(pos, vel, len(pos), dt, planes, cylinders, np.full(len(pos), pressure), gap)
     return count, pos, vel
 
 
@@ -53,3 +53,15 @@ def test_guard_leaves_free_particles_and_the_open_top_alone():
 def test_guard_on_basin_and_nozzle(start, velocity, check):
     count, p, _ = run_guard(BASIN, [start], [velocity])
     assert count == 1 and check(p[0])
+
+
+@pytest.mark.parametrize("pressure,stop", [(0.0, 0.01), (100.0, 0.0)])
+def test_guard_stops_a_particle_without_pressure_half_a_spacing_off(pressure, stop):
+    """A spray particle (pressure 0: no wall force holds it) stops ``gap`` off the floor, where resting
+    fluid's centres sit, whether it crosses that level or the floor itself in the step; a particle with
+    pressure is left to the wall force down to the surface itself."""
+    count, p, v = run_guard(BOX, [[0.5, 0.5, 0.005], [0.5, 0.5, -0.001]], [[0, 0, -10], [0, 0, -10]],
+                            pressure=pressure, gap=0.01)
+    assert count == (2 if pressure == 0.0 else 1)
+    assert p[0, 2] == (0.01 if pressure == 0.0 else 0.005) and p[1, 2] == pytest.approx(stop, abs=2e-6)
+    assert v[1, 2] == 0.0 and (v[0, 2] == 0.0) == (pressure == 0.0)

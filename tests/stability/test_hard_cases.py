@@ -406,3 +406,24 @@ def test_particles_exactly_on_cell_and_domain_faces_stay_put(solver):
     run(sim, 0.2, inv)
     moved = np.abs(sim.state.positions[rows_by_id(sim)] - pos0).max()
     assert moved < 1e-6 * sim.spacing, moved
+
+
+# ------------------------------------------------------------------------------ 8. dam break: spray on the floor
+@pytest.mark.parametrize("solver", ["wcsph"])  # the kick came from WCSPH's pressure following density
+def test_dam_break_shoots_nothing_off_the_floor(solver):
+    """Spray falling onto the floor has no pressure, so the no-tunnelling guard stops it; stopped on the
+    floor surface itself it sat half a spacing deeper in the wall shell than its neighbours, and when the
+    flow arrived the wall's share of its density compressed it 4-5 % more than them: shot off the floor
+    at 9.5 m/s at a/12 in 0.7 s (a/16: 11.9 m/s; 16 m/s in the 32k target run, out of the domain), twice
+    the column's free-fall speed sqrt(2 g 2a) = 4.4 m/s. Stopped half a spacing off: 4.2 m/s."""
+    a = 0.5
+    sim = make("dam_break", solver, **{"fluid.spacing": a / 12})
+    limit = math.sqrt(2 * 9.81 * 2 * a)
+    fastest = 0.0
+    while sim.time < 0.7:
+        assert sim.step() > 0.0, sim.stats()["paused_reason"]
+        up = float(sim.state.velocities[:, 2].max())
+        if up > fastest:
+            fastest, at = up, sim.time
+    assert fastest < limit, f"t={at:.3f} s: a particle shot upward at {fastest:.2f} m/s"
+    assert sim.stats()["clamp_count"] == 0
