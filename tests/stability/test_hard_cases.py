@@ -415,10 +415,11 @@ def test_dam_break_shoots_nothing_off_the_floor(solver):
     floor surface itself it sat half a spacing deeper in the wall shell than its neighbours, and when the
     flow arrived the wall's share of its density compressed it 4-5 % more than them: shot off the floor
     at 9.5 m/s at a/12 in 0.7 s (a/16: 11.9 m/s; 16 m/s in the 32k target run, out of the domain), twice
-    the column's free-fall speed sqrt(2 g 2a) = 4.4 m/s. Stopped half a spacing off: 4.2 m/s."""
+    the column's free-fall speed sqrt(2 g 2a) = 4.4 m/s. Stopped half a spacing off: 4.2-4.6 m/s (the
+    splash is chaotic: the pair pass's summation order alone moves it), so the bound is 1.5x that speed."""
     a = 0.5
     sim = make("dam_break", solver, **{"fluid.spacing": a / 12})
-    limit = math.sqrt(2 * 9.81 * 2 * a)
+    limit = 1.5 * math.sqrt(2 * 9.81 * 2 * a)
     fastest = 0.0
     while sim.time < 0.7:
         assert sim.step() > 0.0, sim.stats()["paused_reason"]
