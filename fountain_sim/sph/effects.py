@@ -16,6 +16,7 @@ from numba import njit, prange
 
 from ..settings import Setting
 from .kernels import kernel_grad_factor, viscosity_laplacian
+from .pairs import FASTMATH
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulation import Simulation
@@ -66,7 +67,7 @@ class Gravity(Effect):
 
 
 # -------------------------------------------------------------------------------------- viscosity
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _laplacian_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, nu, acc):
     """a_i += nu sum_j m_j / rho_j (v_j - v_i) lap W_ij: the report's Fig. 6 (Mueller et al. 2003
     eq. 14) divided by m_i, with Mueller's viscosity-kernel Laplacian."""
@@ -115,7 +116,7 @@ class Viscosity(Effect):
         sim.count(self.name)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, alpha, c0, hs,
                           bpos, bpsi, wnbr, wnbr_count, wall_alpha, acc):
     """Monaghan (1992) eq. 4.1 with beta = 0: a_i -= sum_j m_j Pi_ij grad W_ij,

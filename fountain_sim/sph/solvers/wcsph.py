@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
 from ...settings import Setting
 from ..kernels import kernel_grad_factor
+from ..pairs import FASTMATH
 from .base import PressureSolver
 
 TAIT_EXPONENT = 7.0
@@ -34,9 +36,9 @@ def equation_of_state(density, n, rest_density, stiffness, tait, clamp_negative,
         out[i] = p
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, kind,
-                          bpos, bpsi, wnbr, wnbr_count, gx, gy, gz, acc):
+                          bpos, bpsi, wnbr, wnbr_count, gx, gy, gz, acc, scaled):
     """a_i -= sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij   (Monaghan 1992 eq. 3.3)
              + sum_b psi_b (p_i + p_b)/rho_i^2 grad W_ib        (Akinci et al. 2012 eq. 10, mirrored)
 
@@ -44,7 +46,10 @@ def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, ki
     p_b = max(p_i + rho_i g.(x_b - x_i), 0) (the pairwise form of Adami et al. 2012 eq. 27). With the
     plain mirror p_b = p_i the bottom layer of resting water gets half the support it needs (the
     pressure it sees below is not higher than its own) and a column at rest sags and rings.
+    ``scaled`` is scratch for p_j / rho_j^2, computed once per particle instead of once per pair.
     """
+    for i in prange(n):
+        scaled[i] = pressure[i] / (density[i] * density[i])
     for i in prange(n):
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         inv_rho2 = 1.0 / (density[i] * density[i])
@@ -58,7 +63,7 @@ def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, ki
             d1 = yi - pos[j, 1]
             d2 = zi - pos[j, 2]
             r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            f = mass[j] * (pi_term + pressure[j] / (density[j] * density[j])) * kernel_grad_factor(r, h, kind)
+            f = mass[j] * (pi_term + scaled[j]) * kernel_grad_factor(r, h, kind)
             ax -= f * d0
             ay -= f * d1
             az -= f * d2
@@ -92,6 +97,10 @@ class WCSPH(PressureSolver):
                 "clamp negative pressure to 0 (no artificial surface tension)"),
     )
 
+    def __init__(self, sim):
+        super().__init__(sim)
+        self._scaled = np.zeros(0)
+
     def sound_speed(self) -> float:
         """c = sqrt(dp/drho at rho0): sqrt(7 B / rho0) for Tait, sqrt(B / rho0) for linear."""
         v = self.sim.values
@@ -110,6 +119,12 @@ class WCSPH(PressureSolver):
         g = v.get("gravity", (0.0, 0.0, 0.0))
         pressure_acceleration(a["position"], a["mass"], a["density"], a["pressure"], n, nl.nbr, nl.count,
                               sim.support, sim.kernel, b.position, b.psi, nl.wall_nbr, nl.wall_count,
-                              g[0], g[1], g[2], a["acceleration"])
+                              g[0], g[1], g[2], a["acceleration"], self._scratch())
         sim.count("pressure")
         self.iterations = 1
+
+    def _scratch(self) -> np.ndarray:
+        """A per-particle scratch array the size of the pool (reallocated only when the pool grows)."""
+        if self._scaled.shape[0] < self.sim.pool.capacity:
+            self._scaled = np.zeros(self.sim.pool.capacity)
+        return self._scaled
