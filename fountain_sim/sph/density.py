@@ -22,9 +22,10 @@ from numba import njit, prange
 
 from .grid import first_at_or_after, row_span, slab_gap
 from .kernels import kernel_w
+from .pairs import FASTMATH
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
                        layers, nbr, nbr_count, wnbr, wnbr_count, out):
     """Fill density out[:n] and the lists. Counts are the true neighbour counts; where one exceeds the
