@@ -146,7 +146,7 @@ def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, a
 
 class ArtificialViscosity(Effect):
     """Monaghan's artificial viscosity: damps approaching pairs only; the usual WCSPH stabiliser
-    (alpha ~ 0.01-0.1). Uses the solver's speed of sound."""
+    (alpha ~ 0.01-0.1). Uses the solver's ``damping_sound_speed``."""
 
     name = "artificial_viscosity"
     needs_neighbours = True
@@ -156,7 +156,7 @@ class ArtificialViscosity(Effect):
     def accelerate(self) -> None:
         sim = self.sim
         alpha = sim.values["artificial_viscosity.alpha"]
-        c0 = sim.solver.sound_speed()
+        c0 = sim.solver.damping_sound_speed()
         if alpha == 0.0 or c0 == 0.0:
             return
         a, nl = sim.pool.arrays, sim.neighbours

@@ -257,11 +257,6 @@ def tank_20_s(solver) -> dict:
     return _tanks[solver]
 
 
-DFSPH_TANK_BUG = ("engine (DFSPH): the tank at rest gains energy: +0.4 J by 0.5 s, +20 J (+37 % of the 53 J "
-                  "initial energy) by 2.5 s, 3.3 m/s, water over the tank wall by 3.4 s (0.05 m spacing; at "
-                  "0.0375 m: +10 J, 2 m/s). Smaller steps make it worse (dt_max 1 ms: +42 J, 0.5 ms: +77 J at "
-                  "2.5 s): a per-step correction that does not vanish at rest. WCSPH holds the same tank within "
-                  "its energy budget")
 WCSPH_REST_BUG = ("engine (WCSPH): the tank never settles at 0.05 m spacing: its energy stays bounded (below the "
                   "initial), but bursts of 0.26-0.4 m/s (11-16 % of sqrt(2 g d)) recur throughout the 20 s and "
                   "particles wander 3 spacings from their start")
@@ -272,7 +267,7 @@ def solvers_with(bugs: dict):
             for name in PRESSURE_SOLVERS]
 
 
-@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG}))
+@pytest.mark.parametrize("solver", PRESSURE_SOLVERS)
 def test_hydrostatic_tank_20_s_energy_stays_bounded(solver):
     """Energy never exceeds its initial value by more than 1 % in 20 s, and all invariants hold."""
     out = tank_20_s(solver)
@@ -280,7 +275,7 @@ def test_hydrostatic_tank_20_s_energy_stays_bounded(solver):
     assert abs(out["drift"]) < 0.01, out["drift"]
 
 
-@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG, "wcsph": WCSPH_REST_BUG}))
+@pytest.mark.parametrize("solver", solvers_with({"wcsph": WCSPH_REST_BUG}))
 def test_hydrostatic_tank_20_s_stays_at_rest(solver):
     """Still water stays still: after the first second no particle moves faster than 10 % of the
     free-fall speed sqrt(2 g d), and over the last 5 s none faster than 2 % of it."""
@@ -360,3 +355,36 @@ def test_particles_exactly_on_cell_and_domain_faces_stay_put(solver):
     run(sim, 0.2, inv)
     moved = np.abs(sim.state.positions[rows_by_id(sim)] - pos0).max()
     assert moved < 1e-6 * sim.spacing, moved
+
+
+DFSPH_DIVERGENCE_WALL_BUG = (
+    "engine (DFSPH): the divergence solve's wall correction (mirrored, weight 2: k_i + k_b) is twice the "
+    "adjoint of the wall term of the divergence it removes (weight 1), so a sweep is no projection and adds "
+    "kinetic energy: +1.0 J in the tank's first second without viscosity, energy over budget at 0.74 s. "
+    "Matching the weights (1 and 1, as SPlisHSPlasH, or 2 and 2) removes every gain but moves the DFSPH "
+    "hydrostatic pressure profile error at 0.0375 m from 0.068 to 0.13-0.14 "
+    "(test_hydrostatic_pressure_error_falls_with_spacing[dfsph] fails)")
+
+
+@pytest.mark.xfail(strict=True, reason=DFSPH_DIVERGENCE_WALL_BUG)
+def test_dfsph_divergence_solve_never_adds_kinetic_energy():
+    """Issue 6: the divergence-free solve is a projection, so it may only take kinetic energy out (no
+    viscosity here to hide a gain)."""
+    sim = tank("dfsph", **{"artificial_viscosity.alpha": 0.0})
+    solve, gains = sim.solver._solve, []
+
+    def kinetic(v):
+        n = sim.pool.n
+        return 0.5 * float((sim.pool.arrays["mass"][:n] * (v[:n] ** 2).sum(axis=1)).sum())
+
+    def observed(vel, dt, divergence, warm, tolerance):
+        before = kinetic(vel)
+        result = solve(vel, dt, divergence, warm, tolerance)
+        if divergence:
+            gains.append(kinetic(vel) - before)
+        return result
+
+    sim.solver._solve = observed
+    run(sim, 1.0, checked(sim, density_bound=0.3))
+    assert len(gains) >= 400
+    assert max(gains) <= 1e-9 * sum(abs(g) for g in gains), max(gains)

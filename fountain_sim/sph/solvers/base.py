@@ -31,6 +31,11 @@ class PressureSolver:
         """Numerical speed of sound [m/s] used by the CFL condition (0: incompressible or none)."""
         return 0.0
 
+    def damping_sound_speed(self) -> float:
+        """The speed of sound [m/s] Monaghan's artificial viscosity scales with (``sound_speed``;
+        DFSPH, which has none, gives the one its time step implies)."""
+        return self.sound_speed()
+
     def on_change(self, key: str, value) -> None:
         """A live setting of this solver changed (values are read from ``sim.values`` anyway)."""
 

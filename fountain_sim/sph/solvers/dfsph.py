@@ -272,6 +272,15 @@ class DFSPH(PressureSolver):
             sim.count("divergence" if divergence else "pressure")  # stats()['calls']: iterations so far
         return iterations, error
 
+    def damping_sound_speed(self) -> float:
+        """The speed of sound whose CFL step is this step: cfl spacing / dt [m/s]. DFSPH has no sound
+        speed, and Monaghan's artificial viscosity with c = 0 damped nothing (issue 6: the tank at rest
+        gained energy and never settled); this gives it the strength it has in a WCSPH run at the same
+        step."""
+        sim, v = self.sim, self.sim.values
+        dt = sim.dt if sim.dt > 0.0 else v["time.dt_max"]
+        return v["time.cfl"] * sim.spacing / dt
+
     def step(self) -> float:
         sim, v = self.sim, self.sim.values
         rho0 = v["fluid.rest_density"]
