@@ -388,3 +388,26 @@ def test_dfsph_divergence_solve_never_adds_kinetic_energy():
     run(sim, 1.0, checked(sim, density_bound=0.3))
     assert len(gains) >= 400
     assert max(gains) <= 1e-9 * sum(abs(g) for g in gains), max(gains)
+
+
+DFSPH_SHORT_STEP_BUG = (
+    "engine (DFSPH): a step much shorter than the last one blows up: the constant-density solve removes "
+    "the compression left by the previous 5 ms step within the new dt (the correction is ~ error x h / dt), "
+    "so advance()'s shortened last step of 0.1 ms shoots particles at 113 m/s; the step guard's retries at "
+    "smaller steps make it worse (224, 448 m/s) and the simulation pauses. Seen first on the 32k peer dam "
+    "break (advance(0.15) paused); here a 12^3 block")
+
+
+@pytest.mark.xfail(strict=True, reason=DFSPH_SHORT_STEP_BUG)
+def test_dfsph_survives_a_short_step_after_long_ones():
+    from fountain_sim.bench.peers import case_scene
+    from fountain_sim.sph import Simulation
+
+    sim = Simulation(case_scene("dfsph", n_side=12))
+    while sim.time < 0.15:
+        assert sim.step() > 0.0
+    speed = sim.stats()["max_speed"]
+    sim.advance(1e-4)
+    s = sim.stats()
+    assert not s["paused"], s["paused_reason"]
+    assert s["rollbacks"] == 0 and s["max_speed"] < 1.5 * speed, (s["rollbacks"], s["max_speed"], speed)
