@@ -390,16 +390,10 @@ def test_dfsph_divergence_solve_never_adds_kinetic_energy():
     assert max(gains) <= 1e-9 * sum(abs(g) for g in gains), max(gains)
 
 
-DFSPH_SHORT_STEP_BUG = (
-    "engine (DFSPH): a step much shorter than the last one blows up: the constant-density solve removes "
-    "the compression left by the previous 5 ms step within the new dt (the correction is ~ error x h / dt), "
-    "so advance()'s shortened last step of 0.1 ms shoots particles at 113 m/s; the step guard's retries at "
-    "smaller steps make it worse (224, 448 m/s) and the simulation pauses. Seen first on the 32k peer dam "
-    "break (advance(0.15) paused); here a 12^3 block")
-
-
-@pytest.mark.xfail(strict=True, reason=DFSPH_SHORT_STEP_BUG)
 def test_dfsph_survives_a_short_step_after_long_ones():
+    """Issue 6: a 0.1 ms step after 5 ms ones (advance()'s shortened last step) removed all the
+    compression left by the last step within 0.1 ms: 113 m/s, worse at every retry of the step guard,
+    paused (first seen on the 32k peer dam break: advance(0.15) paused); a 12^3 block here."""
     from fountain_sim.bench.peers import case_scene
     from fountain_sim.sph import Simulation
 

@@ -70,13 +70,14 @@ def dfsph_factors(n, fluid_sum, fluid_sq, wall_sum, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def dfsph_errors(vel, density, n, nbr, nbr_count, wnbr_count, fluid, wall_sum, rho0, dt, divergence, factor,
-                 ksum, k_out):
+                 ksum, weight, k_out):
     """One projected Jacobi update: the error e_i of particle i, its new total k_i = max(ksum_i + e_i / D_i, 0)
     and the change k_out_i = k_i - ksum_i to apply; returns the summed residual of this complementarity
     problem (|e_i| where particle i has pressure, max(e_i, 0) where it has none).
 
     divergence: e_i = D rho_i/Dt / rho0 [1/s] (0 target for a neighbour-deficient particle); else the
-    predicted compression rho*_i / rho0 - 1 after moving dt with the current velocities. Clamping the
+    predicted compression after moving dt with the current velocities, the compression already there
+    counted with ``weight`` (``_jacobi``). Clamping the
     total, not the change, lets an iteration take back pressure that a warm start or an earlier
     iteration put in too much, as IISPH clamps its pressure (Ihmsen et al. 2014). The walls are static,
     so their part sum_b V_b v_i.grad W_ib is v_i.wall_sum_i."""
@@ -94,7 +95,7 @@ def dfsph_errors(vel, density, n, nbr, nbr_count, wnbr_count, fluid, wall_sum, r
                 k_out[i] = -ksum[i]
                 continue
         else:
-            e = density[i] / rho0 + dt * rate - 1.0
+            e = weight * (density[i] / rho0 - 1.0) + dt * rate
         k_out[i] = max(ksum[i] + RELAXATION * e * factor[i], 0.0) - ksum[i]
         total += abs(e) if ksum[i] > 0.0 else max(e, 0.0)
     return total
@@ -186,24 +187,34 @@ def _warm(previous, change, n, fraction, out):
 
 @njit(cache=True)
 def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, density, rho0, dt,
-            divergence, factor, warm, warm_fraction, tolerance, max_iterations, vel, ksum, k, err):
+            dt_last, divergence, factor, warm, warm_fraction, tolerance, max_iterations, vel, ksum, k, err):
     """Jacobi iterations on ``vel`` until the mean error (x dt for divergence) <= tolerance, at least
     MIN_ITERATIONS; returns (iterations, mean error) and leaves the accumulated k in ``ksum``. One
     compiled loop: no interpreter work between sweeps. ``warm_fraction`` > 0 first applies that
-    fraction of ``warm`` on particles compressed now (SPlisHSPlasH's warmstartPressureSolve)."""
+    fraction of ``warm`` on particles compressed now (SPlisHSPlasH's warmstartPressureSolve).
+
+    The constant-density solve counts the compression already there with weight min(1, 2 dt / dt_last):
+    the velocity it takes is about compression x h / dt, so a step much shorter than the last one
+    (advance()'s shortened last step, the step guard's retries) removing it all would shoot particles
+    out (issue 6: 113 m/s from a 0.1 ms step after 5 ms ones, worse at every retry). Removing it no
+    faster than a step of half the last one would keeps that velocity bounded; steps longer than half
+    the last (every step the CFL controller takes on its own) are unchanged."""
     scale = 1.0 if divergence else 1.0 / dt
     # the hydrostatic wall extrapolation belongs to pressure, k = kappa dt^2 (none in the divergence solve)
     lift = 0.0 if divergence else dt * dt
     unit = dt if divergence else 1.0
+    weight = min(1.0, 2.0 * dt / dt_last) if dt_last > 0.0 else 1.0
     ksum[:n] = 0.0
     if warm_fraction > 0.0:
-        dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum, err)
+        dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum, weight,
+                     err)
         _warm(warm, err, n, warm_fraction, k)
         dfsph_correct(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k, scale,
                       lift, vel)
     iterations, error = 0, 0.0
     while iterations < max_iterations:
-        total = dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum, k)
+        total = dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum,
+                             weight, k)
         error = total / n * unit
         if error <= tolerance and iterations >= MIN_ITERATIONS:
             break
@@ -265,7 +276,8 @@ class DFSPH(PressureSolver):
         on = v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]
         iterations, error = _jacobi(
             sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
-            c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, divergence, self.factor, warm,
+            c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence, self.factor,
+            warm,
             self.WARM_START_FRACTION if on else 0.0, tolerance, v["dfsph.max_iterations"], vel, self.ksum, self.k,
             self.vstar_err)
         for _ in range(iterations):
