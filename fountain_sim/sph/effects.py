@@ -163,7 +163,7 @@ def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, a
 
 class ArtificialViscosity(Effect):
     """Monaghan's artificial viscosity: damps approaching pairs only; the usual WCSPH stabiliser
-    (alpha ~ 0.01-0.1). Uses the solver's speed of sound.
+    (alpha ~ 0.01-0.1). Uses the solver's ``damping_sound_speed``.
 
     It acts on fluid-wall pairs too, at ``alpha x walls`` (as DualSPHysics' ViscoBoundFactor, default 1
     there as here): the wall pressure is mirrored from the fluid particle (solvers/wcsph.py), which
@@ -183,7 +183,7 @@ class ArtificialViscosity(Effect):
     def accelerate(self) -> None:
         sim = self.sim
         alpha = sim.values["artificial_viscosity.alpha"]
-        c0 = sim.solver.sound_speed()
+        c0 = sim.solver.damping_sound_speed()
         if alpha == 0.0 or c0 == 0.0:
             return
         a, nl, b = sim.pool.arrays, sim.neighbours, sim.walls

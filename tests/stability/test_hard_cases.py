@@ -274,19 +274,7 @@ def tank_20_s(solver) -> dict:
     return _tanks[solver]
 
 
-DFSPH_TANK_BUG = ("engine (DFSPH): the tank at rest gains energy: +0.4 J by 0.5 s, +20 J (+37 % of the 53 J "
-                  "initial energy) by 2.5 s, 3.3 m/s, water over the tank wall by 3.4 s (0.05 m spacing; at "
-                  "0.0375 m: +10 J, 2 m/s). Smaller steps make it worse (dt_max 1 ms: +42 J, 0.5 ms: +77 J at "
-                  "2.5 s): a per-step correction that does not vanish at rest. WCSPH holds the same tank within "
-                  "its energy budget")
-
-
-def solvers_with(bugs: dict):
-    return [pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=bugs[name])) if name in bugs else name
-            for name in PRESSURE_SOLVERS]
-
-
-@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG}))
+@pytest.mark.parametrize("solver", PRESSURE_SOLVERS)
 def test_hydrostatic_tank_20_s_energy_stays_bounded(solver):
     """Energy never exceeds its initial value by more than 1 % in 20 s, and all invariants hold."""
     out = tank_20_s(solver)
@@ -294,7 +282,7 @@ def test_hydrostatic_tank_20_s_energy_stays_bounded(solver):
     assert abs(out["drift"]) < 0.01, out["drift"]
 
 
-@pytest.mark.parametrize("solver", solvers_with({"dfsph": DFSPH_TANK_BUG}))
+@pytest.mark.parametrize("solver", PRESSURE_SOLVERS)
 def test_hydrostatic_tank_20_s_stays_at_rest(solver):
     """Still water stays still: after the first second no particle moves faster than 10 % of the
     free-fall speed sqrt(2 g d), and over the last 5 s none faster than 2 % of it. (WCSPH burst to
@@ -428,3 +416,53 @@ def test_dam_break_shoots_nothing_off_the_floor(solver):
             fastest, at = up, sim.time
     assert fastest < limit, f"t={at:.3f} s: a particle shot upward at {fastest:.2f} m/s"
     assert sim.stats()["clamp_count"] == 0
+
+
+DFSPH_DIVERGENCE_WALL_BUG = (
+    "engine (DFSPH): the divergence solve's wall correction (mirrored, weight 2: k_i + k_b) is twice the "
+    "adjoint of the wall term of the divergence it removes (weight 1), so a sweep is no projection and adds "
+    "kinetic energy: +1.0 J in the tank's first second without viscosity, energy over budget at 0.74 s. "
+    "Matching the weights (1 and 1, as SPlisHSPlasH, or 2 and 2) removes every gain but moves the DFSPH "
+    "hydrostatic pressure profile error at 0.0375 m from 0.068 to 0.13-0.14 "
+    "(test_hydrostatic_pressure_error_falls_with_spacing[dfsph] fails)")
+
+
+@pytest.mark.xfail(strict=True, reason=DFSPH_DIVERGENCE_WALL_BUG)
+def test_dfsph_divergence_solve_never_adds_kinetic_energy():
+    """Issue 6: the divergence-free solve is a projection, so it may only take kinetic energy out (no
+    viscosity here to hide a gain)."""
+    sim = tank("dfsph", **{"artificial_viscosity.alpha": 0.0})
+    solve, gains = sim.solver._solve, []
+
+    def kinetic(v):
+        n = sim.pool.n
+        return 0.5 * float((sim.pool.arrays["mass"][:n] * (v[:n] ** 2).sum(axis=1)).sum())
+
+    def observed(vel, dt, divergence, warm, tolerance):
+        before = kinetic(vel)
+        result = solve(vel, dt, divergence, warm, tolerance)
+        if divergence:
+            gains.append(kinetic(vel) - before)
+        return result
+
+    sim.solver._solve = observed
+    run(sim, 1.0, checked(sim, density_bound=0.3))
+    assert len(gains) >= 400
+    assert max(gains) <= 1e-9 * sum(abs(g) for g in gains), max(gains)
+
+
+def test_dfsph_survives_a_short_step_after_long_ones():
+    """Issue 6: a 0.1 ms step after 5 ms ones (advance()'s shortened last step) removed all the
+    compression left by the last step within 0.1 ms: 113 m/s, worse at every retry of the step guard,
+    paused (first seen on the 32k peer dam break: advance(0.15) paused); a 12^3 block here."""
+    from fountain_sim.bench.peers import case_scene
+    from fountain_sim.sph import Simulation
+
+    sim = Simulation(case_scene("dfsph", n_side=12))
+    while sim.time < 0.15:
+        assert sim.step() > 0.0
+    speed = sim.stats()["max_speed"]
+    sim.advance(1e-4)
+    s = sim.stats()
+    assert not s["paused"], s["paused_reason"]
+    assert s["rollbacks"] == 0 and s["max_speed"] < 1.5 * speed, (s["rollbacks"], s["max_speed"], speed)
