@@ -510,6 +510,8 @@ class SimNode(params.SettingParameters, Node):
         """Sleep until the next thing is due: a step owed, a cloud, stats, or a command (wakes at once)."""
         if not self._commands.empty():
             return
+        if self._owed > 0.0 and not self._cfg["paused"]:
+            return  # behind wall time (the batch stopped for a cloud): step on at once, never sleep
         due = min(self._next_cloud, self._next_stats)
         if not self._cfg["paused"]:  # steps come in batches of at least MIN_WAIT_S (not one wake per dt)
             owed_wall = max(-self._owed / self._cfg["real_time_factor"], MIN_WAIT_S)
