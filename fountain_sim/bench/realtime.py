@@ -243,7 +243,7 @@ def main(argv: list[str]) -> int:
         lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {'yes' if r['holds'] else 'no'} |"
                   for r in rows]
         lines += ["", f"- {summary}", f"- start-up, launch to first cloud (cache warm): {starts[-1]:.2f} s"]
-        update_readme(f"realtime-t{args.threads}", lines)
+        update_readme(f"realtime-{args.solver or 'scene'}-t{args.threads}", lines)
     return 0 if rows else 1
 
 
