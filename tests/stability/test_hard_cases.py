@@ -163,14 +163,26 @@ def test_emission_never_compresses_the_fluid(solver):
 
 def test_a_step_ten_times_too_large_is_capped(solver):
     """dt_max 10x the step the controller takes in the running fountain: the steps stay within its
-    CFL bound and the fountain runs clean."""
+    CFL bound and the fountain runs clean. DFSPH chooses its step after the divergence solve
+    (SPlisHSPlasH's order), so its bound is from the velocities that solve leaves."""
     sim = fountain(solver)
     inv = checked(sim, density_bound=FOUNTAIN_DENSITY)
     run(sim, 0.1, inv)
     sim.set("time.dt_max", min(10.0 * sim.stats()["dt"], sim.settings().get("time.dt_max").maximum))
+    bounds = []
+    if solver == "dfsph":
+        solve = sim.solver._solve
+
+        def observed(vel, dt, divergence, warm, tolerance):
+            result = solve(vel, dt, divergence, warm, tolerance)
+            if divergence:
+                bounds.append(controller_bound(sim))
+            return result
+        sim.solver._solve = observed
     for _ in range(500):
-        bound = controller_bound(sim)
-        assert sim.step() <= bound * (1 + 1e-9)
+        bounds.append(controller_bound(sim))
+        dt = sim.step()
+        assert dt <= bounds[-1] * (1 + 1e-9)
         inv.check()
     assert sim.stats()["rollbacks"] == 0
 
@@ -418,19 +430,10 @@ def test_dam_break_shoots_nothing_off_the_floor(solver):
     assert sim.stats()["clamp_count"] == 0
 
 
-DFSPH_DIVERGENCE_WALL_BUG = (
-    "engine (DFSPH): the divergence solve's wall correction (mirrored, weight 2: k_i + k_b) is twice the "
-    "adjoint of the wall term of the divergence it removes (weight 1), so a sweep is no projection and adds "
-    "kinetic energy: +1.0 J in the tank's first second without viscosity, energy over budget at 0.74 s. "
-    "Matching the weights (1 and 1, as SPlisHSPlasH, or 2 and 2) removes every gain but moves the DFSPH "
-    "hydrostatic pressure profile error at 0.0375 m from 0.068 to 0.13-0.14 "
-    "(test_hydrostatic_pressure_error_falls_with_spacing[dfsph] fails)")
-
-
-@pytest.mark.xfail(strict=True, reason=DFSPH_DIVERGENCE_WALL_BUG)
 def test_dfsph_divergence_solve_never_adds_kinetic_energy():
     """Issue 6: the divergence-free solve is a projection, so it may only take kinetic energy out (no
-    viscosity here to hide a gain)."""
+    viscosity here to hide a gain). It was none while its error counted the wall term once and its
+    correction twice (mirrored k_b): +1.0 J in the tank's first second, energy over budget at 0.74 s."""
     sim = tank("dfsph", **{"artificial_viscosity.alpha": 0.0})
     solve, gains = sim.solver._solve, []
 

@@ -17,13 +17,20 @@ engine's WCSPH does; with Akinci's plain k_i a thick wall shell holds the fluid 
 needs and a tank at rest churns). The Jacobi value that cancels particle i's own error e_i is
 k_i = e_i / D_i with
 
-    D_i = (G_i + W_i).(G_i + 2 W_i) + sum_j |V_j grad W_ij|^2,   G_i = sum_j V_j grad W_ij,
-    W_i = sum_b V_b grad W_ib                                    (2017 eq. 11: alpha_i = rho_i / D_i).
+    D_i = |G_i + 2 W_i|^2 + sum_j |V_j grad W_ij|^2,   G_i = sum_j V_j grad W_ij,
+    W_i = sum_b V_b grad W_ib                         (2017 eq. 11: alpha_i = rho_i / D_i).
 
-Constant density: e_i = rho_i/rho0 + dt sum_j V_j (v_i - v_j).grad W_ij + dt sum_b V_b v_i.grad W_ib - 1,
+The errors count the wall term twice too, as the rate relative to the mirrored wall (the ghost moves
+at -v_i, as its k_b mirrors k_i): then the correction is the adjoint of the error operator and a sweep
+is a projection step that only takes kinetic energy out. With the wall counted once (Akinci's
+density) and corrected twice a sweep added energy: +1.0 J in the frictionless tank's first second
+(issue 6); SPlisHSPlasH counts and corrects it once, which holds the fluid with half the force.
+
+Constant density: e_i = rho_i/rho0 + dt sum_j V_j (v_i - v_j).grad W_ij + 2 dt sum_b V_b v_i.grad W_ib - 1,
 s = 1/dt, k in m^2; kappa_i = k_i / dt^2 [m^2/s^2] and the pressure p_i = kappa_i rho_i^2 / rho0 [Pa].
-Divergence: e_i = D rho_i/Dt / rho0 [1/s], s = 1, k in m^2/s; particles with fewer than 20 neighbours
-are left out (SPlisHSPlasH: their density is deficient, a divergence solve would glue them).
+Divergence: e_i = D rho_i/Dt / rho0 [1/s] (the same two sums without dt), s = 1, k in m^2/s;
+particles with fewer than 20 neighbours are left out (SPlisHSPlasH: their density is deficient, a
+divergence solve would glue them).
 
 The iteration is projected: the total k_i stays >= 0 (no pressure pulls a free surface together) and
 an iteration may take back pressure an earlier one or the warm start put in, as IISPH clamps its
@@ -31,11 +38,11 @@ pressure (Ihmsen et al. 2014); relaxation 0.5 as in IISPH keeps the Jacobi sweep
 The stopping error is that problem's residual: |e_i| where particle i has pressure, max(e_i, 0) where
 it has none.
 
-Warm start (2017 sec. 4.4): the divergence solve starts from half of last step's k (on particles that
-are compressing now, as SPlisHSPlasH's warm start). Warm-starting the constant-density solve is a
-setting, off by default: measured on the hydrostatic tank, carried-over pressure keeps modes the
-density error cannot see (pressure differences between neighbours that cancel in sum_j) and the tank
-churns at about ten times the speed it has without it.
+Warm start (2017 sec. 4.4): both solves start from half of last step's k (on particles that are
+compressing now, as SPlisHSPlasH's warm start). The constant-density one was off while it made the
+tank at rest churn (before issue 6's damping sound speed); with the adjoint error it adds less energy
+to the frictionless tank than a cold start (+0.54 against +0.78 J in the first second) and cuts the
+peer dam break's iterations from 11.8 to 7.7 per step at the same compression (docs/speed.md).
 """
 from __future__ import annotations
 
@@ -50,7 +57,7 @@ from .base import PressureSolver
 MIN_ITERATIONS = 2
 #: particles with fewer fluid + wall neighbours get no divergence correction (SPlisHSPlasH, 3D)
 MIN_DIVERGENCE_NEIGHBOURS = 20
-#: d(k_i + k_b)/dk_i of a wall pair (the mirrored wall value)
+#: d(k_i + k_b)/dk_i of a wall pair (the mirrored wall value), and so the weight of the wall term in the errors
 WALL_MIRROR = 2.0
 #: Jacobi relaxation (IISPH's omega)
 RELAXATION = 0.5
@@ -63,8 +70,8 @@ def dfsph_factors(n, fluid_sum, fluid_sq, wall_sum, out):
     for i in prange(n):
         gx, gy, gz = fluid_sum[i, 0], fluid_sum[i, 1], fluid_sum[i, 2]
         wx, wy, wz = wall_sum[i, 0], wall_sum[i, 1], wall_sum[i, 2]
-        total = (gx + wx) * (gx + WALL_MIRROR * wx) + (gy + wy) * (gy + WALL_MIRROR * wy) + \
-            (gz + wz) * (gz + WALL_MIRROR * wz) + fluid_sq[i]
+        sx, sy, sz = gx + WALL_MIRROR * wx, gy + WALL_MIRROR * wy, gz + WALL_MIRROR * wz
+        total = sx * sx + sy * sy + sz * sz + fluid_sq[i]
         out[i] = 1.0 / total if total > 0.0 else 0.0
 
 
@@ -80,11 +87,11 @@ def dfsph_errors(vel, density, n, nbr, nbr_count, wnbr_count, fluid, wall_sum, r
     counted with ``weight`` (``_jacobi``). Clamping the
     total, not the change, lets an iteration take back pressure that a warm start or an earlier
     iteration put in too much, as IISPH clamps its pressure (Ihmsen et al. 2014). The walls are static,
-    so their part sum_b V_b v_i.grad W_ib is v_i.wall_sum_i."""
+    so their part 2 sum_b V_b v_i.grad W_ib (mirrored, see the module docstring) is 2 v_i.wall_sum_i."""
     total = 0.0
     for i in prange(n):
         vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
-        rate = vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2]
+        rate = WALL_MIRROR * (vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2])
         for k in range(nbr_count[i]):
             j = nbr[i, k]
             rate += fluid[i, 0, k] * (vx - vel[j, 0]) + fluid[i, 1, k] * (vy - vel[j, 1]) + \
@@ -238,7 +245,7 @@ class DFSPH(PressureSolver):
                 maximum=10000),
         Setting("dfsph.divergence_solve", "bool", True, "run the divergence-free solve (Bender & Koschier 2017)"),
         Setting("dfsph.warm_start", "bool", True, "start the divergence solve from the previous step's stiffness"),
-        Setting("dfsph.warm_start_density", "bool", False,
+        Setting("dfsph.warm_start_density", "bool", True,
                 "start the constant-density solve from the previous step's stiffness too"),
     )
     #: the fraction of last step's k a warm start applies
