@@ -27,85 +27,105 @@ from .pairs import FASTMATH
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
-                       layers, nbr, nbr_count, wnbr, wnbr_count, out):
+                       layers, workers, nbr, nbr_count, wnbr, wnbr_count, out):
     """Fill density out[:n] and the lists. Counts are the true neighbour counts; where one exceeds the
     list width only the first ``width`` were stored, and the caller widens the lists and calls again.
 
     Threads take slabs of ``layers`` (>= reach) cell layers in z, even slabs first, then odd ones: a
     slab's forward pairs reach only into itself and the next slab, so no two threads write one row.
-    With a single slab (one thread) each list comes out in ascending order.
+    The slabs span the occupied layers only, and each of the ``workers`` (numba's thread count) takes
+    every workers-th slab of a phase: numba hands each thread one contiguous block of a prange, which
+    gave one thread all of a tank's water and the other its empty top (2 threads: no faster than 1;
+    interleaved: 1.8x on the peer dam break). With a single slab (one thread) each list comes out in
+    ascending order.
     """
-    has_walls = bpos.shape[0] > 0
-    width = nbr.shape[1]
-    wwidth = wnbr.shape[1]
-    h2 = h * h
     self_w = kernel_w(0.0, h, kind)
     for i in prange(n):
         nbr_count[i] = 0
         out[i] = mass[i] * self_w
+    if n == 0:
+        return
     plane = dims[0] * dims[1]
-    slabs = (dims[2] + layers - 1) // layers
+    # the slab pairs (2 p, 2 p + 1) that hold occupied layers (cells are sorted, z slowest); slabs stay
+    # on the same grid of layers whatever is occupied, so the summation order does not shift
+    pair_first = cell[0] // plane // (2 * layers)
+    pairs = cell[n - 1] // plane // (2 * layers) - pair_first + 1
     for phase in range(2):
-        for slab in prange((slabs - phase + 1) // 2):
-            z0 = (2 * slab + phase) * layers
-            z1 = min(z0 + layers, dims[2])
-            for i in range(first_at_or_after(cell, n, z0 * plane), first_at_or_after(cell, n, z1 * plane)):
-                c = cell[i]
-                cx = c % dims[0]
-                cy = (c // dims[0]) % dims[1]
-                cz = c // plane
-                xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-                mi = mass[i]
-                rho = 0.0
-                k = nbr_count[i]
-                kw = 0
-                for dz in range(-reach, reach + 1):
-                    z = cz + dz
-                    if z < 0 or z >= dims[2]:
-                        continue
-                    gz = slab_gap(zi, z, lo[2], cell_size, dims[2])
-                    for dy in range(-reach, reach + 1):
-                        y = cy + dy
-                        if y < 0 or y >= dims[1]:
-                            continue
-                        gy = slab_gap(yi, y, lo[1], cell_size, dims[1])
-                        if gy * gy + gz * gz >= h2:
-                            continue  # the whole row is out of reach
-                        if dz > 0 or (dz == 0 and dy >= 0):  # a forward row: fluid pairs (i, j > i)
-                            s, e = row_span(span, dims, cx, y, z, reach)
-                            if dz == 0 and dy == 0:
-                                s = i + 1
-                            for j in range(s, e):
-                                d0 = xi - pos[j, 0]
-                                d1 = yi - pos[j, 1]
-                                d2 = zi - pos[j, 2]
-                                r2 = d0 * d0 + d1 * d1 + d2 * d2
-                                if r2 < h2:
-                                    w = kernel_w(math.sqrt(r2), h, kind)
-                                    rho += mass[j] * w
-                                    out[j] += mi * w
-                                    if k < width:
-                                        nbr[i, k] = j
-                                    k += 1
-                                    kj = nbr_count[j]
-                                    if kj < width:
-                                        nbr[j, kj] = i
-                                    nbr_count[j] = kj + 1
-                        if has_walls:
-                            s, e = row_span(bspan, dims, cx, y, z, reach)
-                            for j in range(s, e):
-                                d0 = xi - bpos[j, 0]
-                                d1 = yi - bpos[j, 1]
-                                d2 = zi - bpos[j, 2]
-                                r2 = d0 * d0 + d1 * d1 + d2 * d2
-                                if r2 < h2:
-                                    rho += bpsi[j] * kernel_w(math.sqrt(r2), h, kind)
-                                    if kw < wwidth:
-                                        wnbr[i, kw] = j
-                                    kw += 1
-                out[i] += rho
-                nbr_count[i] = k
-                wnbr_count[i] = kw
+        for worker in prange(workers):
+            for pair in range(worker, pairs, workers):
+                z0 = (2 * (pair_first + pair) + phase) * layers
+                z1 = min(z0 + layers, dims[2])
+                _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
+                            nbr, nbr_count, wnbr, wnbr_count, out, first_at_or_after(cell, n, z0 * plane),
+                            first_at_or_after(cell, n, z1 * plane))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
+                nbr, nbr_count, wnbr, wnbr_count, out, first, last):
+    """The pairs of particles first..last-1 (one slab) with their forward fluid and all wall candidates."""
+    has_walls = bpos.shape[0] > 0
+    width = nbr.shape[1]
+    wwidth = wnbr.shape[1]
+    h2 = h * h
+    plane = dims[0] * dims[1]
+    for i in range(first, last):
+        c = cell[i]
+        cx = c % dims[0]
+        cy = (c // dims[0]) % dims[1]
+        cz = c // plane
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        mi = mass[i]
+        rho = 0.0
+        k = nbr_count[i]
+        kw = 0
+        for dz in range(-reach, reach + 1):
+            z = cz + dz
+            if z < 0 or z >= dims[2]:
+                continue
+            gz = slab_gap(zi, z, lo[2], cell_size, dims[2])
+            for dy in range(-reach, reach + 1):
+                y = cy + dy
+                if y < 0 or y >= dims[1]:
+                    continue
+                gy = slab_gap(yi, y, lo[1], cell_size, dims[1])
+                if gy * gy + gz * gz >= h2:
+                    continue  # the whole row is out of reach
+                if dz > 0 or (dz == 0 and dy >= 0):  # a forward row: fluid pairs (i, j > i)
+                    s, e = row_span(span, dims, cx, y, z, reach)
+                    if dz == 0 and dy == 0:
+                        s = i + 1
+                    for j in range(s, e):
+                        d0 = xi - pos[j, 0]
+                        d1 = yi - pos[j, 1]
+                        d2 = zi - pos[j, 2]
+                        r2 = d0 * d0 + d1 * d1 + d2 * d2
+                        if r2 < h2:
+                            w = kernel_w(math.sqrt(r2), h, kind)
+                            rho += mass[j] * w
+                            out[j] += mi * w
+                            if k < width:
+                                nbr[i, k] = j
+                            k += 1
+                            kj = nbr_count[j]
+                            if kj < width:
+                                nbr[j, kj] = i
+                            nbr_count[j] = kj + 1
+                if has_walls:
+                    s, e = row_span(bspan, dims, cx, y, z, reach)
+                    for j in range(s, e):
+                        d0 = xi - bpos[j, 0]
+                        d1 = yi - bpos[j, 1]
+                        d2 = zi - bpos[j, 2]
+                        r2 = d0 * d0 + d1 * d1 + d2 * d2
+                        if r2 < h2:
+                            rho += bpsi[j] * kernel_w(math.sqrt(r2), h, kind)
+                            if kw < wwidth:
+                                wnbr[i, kw] = j
+                            kw += 1
+        out[i] += rho
+        nbr_count[i] = k
+        wnbr_count[i] = kw
 
 
 class NeighbourLists:
@@ -143,7 +163,7 @@ class NeighbourLists:
         while True:
             _density_and_lists(pos, mass, n, grid.cell, grid.span, grid.dims, grid.lo, grid.cell_size,
                                grid.reach, h, kind, walls.position, walls.psi, walls.grid.span, layers,
-                               self.nbr, self.count, self.wall_nbr, self.wall_count, out)
+                               numba.get_num_threads(), self.nbr, self.count, self.wall_nbr, self.wall_count, out)
             worst = int(self.count[:n].max()) if n else 0
             wworst = int(self.wall_count[:n].max()) if n else 0
             if worst <= self.width and wworst <= self.wall_width:
