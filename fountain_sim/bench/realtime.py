@@ -188,6 +188,27 @@ def realtime_run(listener: Listener, count: int, solver: str | None, threads: in
             "holds": factor >= HOLD_FACTOR and hz >= HOLD_CLOUD_HZ}
 
 
+def engine_run(count: int, solver: str | None, threads: int, steps: int = 500) -> dict:
+    """The engine alone (no node, no ROS) on the same fountain: after one lifetime, ``steps`` steps
+    timed in this process; ms per step, mean dt, the real-time factor it could reach and the stages."""
+    import numba
+
+    from fountain_sim.sph import Scene, Simulation
+
+    numba.set_num_threads(threads or numba.config.NUMBA_NUM_THREADS)
+    sim = Simulation(Scene.load(str(fountain_with(count, solver)[0])))
+    sim.advance(EMITTER_LIFETIME_S)
+    stages: dict[str, float] = {}
+    t0, s0 = time.perf_counter(), sim.time
+    for _ in range(steps):
+        sim.step()
+        for k, v in sim.stage_s.items():
+            stages[k] = stages.get(k, 0.0) + v
+    wall = time.perf_counter() - t0
+    return {"particles": sim.pool.n, "ms_per_step": 1e3 * wall / steps, "dt_ms": 1e3 * (sim.time - s0) / steps,
+            "factor": (sim.time - s0) / wall, "stages_ms": {k: 1e3 * v / steps for k, v in stages.items()}}
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fountain_bench realtime", description=__doc__.splitlines()[0])
     parser.add_argument("--counts", type=int, nargs="+", default=[1500, 3000, 5000, 8000, 10000, 12000],
@@ -198,11 +219,23 @@ def main(argv: list[str]) -> int:
                         "(its default settings) instead of the scene's own")
     parser.add_argument("--no-bridge", action="store_true", help="run the node alone")
     parser.add_argument("--startup-runs", type=int, default=2, help="launches timed (the first warms the cache)")
+    parser.add_argument("--engine", action="store_true", help="time the engine alone on each count instead "
+                        "(no node, no bridge): ms per step, dt, the factor it could reach, per-stage ms")
     parser.add_argument("--quick", action="store_true", help="one small count, a 2 s window, one start-up")
     parser.add_argument("--readme", action="store_true", help="write the results into README.md's speed section")
     args = parser.parse_args(argv)
     if args.quick:
         args.counts, args.window, args.startup_runs = [3000], 2.0, 1
+    if args.engine:
+        print(f"fountain_bench realtime --engine: fountain ({args.solver or 'its own solver'}), engine alone, "
+              f"{args.threads} threads; {load_line()}")
+        for count in args.counts:
+            r = engine_run(count, args.solver, args.threads, steps=100 if args.quick else 500)
+            stages = ", ".join(f"{k} {v:.3f}" for k, v in r["stages_ms"].items() if v >= 0.0005)
+            print(f"{count:>6}: {r['particles']} particles, {r['ms_per_step']:.3f} ms/step, dt {r['dt_ms']:.3f} ms, "
+                  f"{r['factor']:.3f} x real time; stages ms: {stages}")
+        print(f"after the runs: {load_line()}")
+        return 0
     domain, _lock = take_domain_id()
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     WORK.mkdir(parents=True, exist_ok=True)
