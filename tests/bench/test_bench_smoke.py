@@ -58,6 +58,12 @@ def test_realtime_quick_runs_node_and_bridge():
     assert re.search(rf"^\s+3000\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+(yes|no)$", text, re.M), text
 
 
+def test_realtime_engine_times_the_engine_alone():
+    text = bench("realtime", "--engine", "--quick", "--solver", "dfsph", "--threads", "1", timeout=400.0)
+    assert re.search(rf"^\s+3000: {NUMBER} particles, {NUMBER} ms/step, dt {NUMBER} ms, {NUMBER} x real time; "
+                     rf"stages ms: .*pressure {NUMBER}", text, re.M), text
+
+
 def test_readme_blocks_of_other_commands_stay(tmp_path):
     readme = tmp_path / "README.md"
     readme.write_text("# x\n<!-- speed:begin (generated) -->\n*Not yet generated.*\n<!-- speed:end -->\ntail\n")
