@@ -16,7 +16,7 @@ COMMANDS = {
     "accuracy": "accuracy-cost sweep over solver, spacing, time step and kernel",
     "peers": "against SPlisHSPlasH on its own dam break",
     "scaling": "cost per step from 10k to 200k particles (fitted exponent), peak RSS, steady memory",
-    "realtime": "largest fountain at real time with the node and bridge; node start-up to first cloud",
+    "realtime": "largest fountain at real time with the node and bridge (--engine: the engine alone); start-up",
     "surface": "surface-mesh reconstruction time",
 }
 
