@@ -21,8 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from .grid import first_at_or_after, row_span, slab_gap
-from .kernels import kernel_w
-from .pairs import FASTMATH
+from .kernels import FASTMATH, kernel_w
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -139,6 +138,9 @@ class NeighbourLists:
         self.width = int(math.ceil(1.2 * expected))
         self.wall_width = int(math.ceil(0.5 * expected))
         self.capacity = 0
+        #: the longest fluid and wall rows of the last density pass (pairs.PairCache sizes its rows by them)
+        self.fullest = 0
+        self.fullest_wall = 0
         self.nbr = np.zeros((0, self.width), dtype=np.int32)
         self.reserve(capacity)
 
@@ -164,10 +166,10 @@ class NeighbourLists:
             _density_and_lists(pos, mass, n, grid.cell, grid.span, grid.dims, grid.lo, grid.cell_size,
                                grid.reach, h, kind, walls.position, walls.psi, walls.grid.span, layers,
                                numba.get_num_threads(), self.nbr, self.count, self.wall_nbr, self.wall_count, out)
-            worst = int(self.count[:n].max()) if n else 0
-            wworst = int(self.wall_count[:n].max()) if n else 0
-            if worst <= self.width and wworst <= self.wall_width:
+            self.fullest = int(self.count[:n].max()) if n else 0
+            self.fullest_wall = int(self.wall_count[:n].max()) if n else 0
+            if self.fullest <= self.width and self.fullest_wall <= self.wall_width:
                 return
-            self.width = max(self.width, int(worst * 1.25) + 1)
-            self.wall_width = max(self.wall_width, int(wworst * 1.25) + 1)
+            self.width = max(self.width, int(self.fullest * 1.25) + 1)
+            self.wall_width = max(self.wall_width, int(self.fullest_wall * 1.25) + 1)
             self._alloc()

@@ -15,8 +15,7 @@ from typing import TYPE_CHECKING
 from numba import njit, prange
 
 from ..settings import Setting
-from .kernels import kernel_grad_factor, viscosity_laplacian
-from .pairs import FASTMATH
+from .kernels import FASTMATH, kernel_grad_factor, viscosity_laplacian
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulation import Simulation

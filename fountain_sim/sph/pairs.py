@@ -24,8 +24,7 @@ and per particle the sums the solvers need without walking the rows again:
 The sums are of the unrounded float64 values (float32 storage differs from them by its rounding,
 about 1e-7 relative).
 
-The per-pair loops are compiled with ``FASTMATH``: reassociation lets LLVM vectorise their sums
-(measured 3x on the fill, 1.5x on a Jacobi sweep); no finite-math flags, so inf and NaN still behave.
+The fill is compiled with ``kernels.FASTMATH`` (reassociation only: vectorised sums).
 """
 from __future__ import annotations
 
@@ -34,10 +33,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .kernels import kernel_grad_factor
+from .kernels import FASTMATH, kernel_grad_factor
 
-#: LLVM fast-math flags of the per-pair loops: reassociation and contraction only (vectorised sums)
-FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 #: wall_up_min of a particle without wall neighbours [m^2/s^2] (finite, any lift keeps it positive)
 NO_WALL = 1.0e30
 
@@ -130,9 +127,8 @@ class PairCache:
         ``sim.compute_density()``); V = m / rho0 with the current ``fluid.rest_density``. The rows
         widen (never narrow) to the fullest row of this step."""
         nl, a, b, n = sim.neighbours, sim.pool.arrays, sim.walls, sim.pool.n
-        width = int(nl.count[:n].max()) if n else 0
-        wall_width = int(nl.wall_count[:n].max()) if n else 0
-        shape = (max(nl.nbr.shape[0], self.shape[0]), max(width, self.shape[1]), max(wall_width, self.shape[2]))
+        shape = (max(nl.nbr.shape[0], self.shape[0]), max(nl.fullest, self.shape[1]),
+                 max(nl.fullest_wall, self.shape[2]))
         if shape != self.shape:
             self._alloc(*shape)
         g = sim.values.get("gravity", (0.0, 0.0, 0.0))

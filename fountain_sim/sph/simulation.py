@@ -203,9 +203,10 @@ class Simulation:
         finally:
             self.stage_s[stage] = self.stage_s.get(stage, 0.0) + time.perf_counter() - t0
 
-    def count(self, name: str) -> None:
-        """Count one launch of a component's kernel (reported in stats()['calls'])."""
-        self.calls[name] = self.calls.get(name, 0) + 1
+    def count(self, name: str, times: int = 1) -> None:
+        """Count ``times`` launches of a component's kernel (reported in stats()['calls']; none: no entry)."""
+        if times:
+            self.calls[name] = self.calls.get(name, 0) + times
 
     def update_neighbours(self) -> None:
         """Sort particles by grid cell and reorder every particle array into that order."""

@@ -50,7 +50,8 @@ import numpy as np
 from numba import njit, prange
 
 from ...settings import Setting
-from ..pairs import FASTMATH, PairCache
+from ..kernels import FASTMATH
+from ..pairs import PairCache
 from .base import PressureSolver
 
 #: the least iterations of either solve (SPlisHSPlasH's m_minIterations)
@@ -287,8 +288,7 @@ class DFSPH(PressureSolver):
             warm,
             self.WARM_START_FRACTION if on else 0.0, tolerance, v["dfsph.max_iterations"], vel, self.ksum, self.k,
             self.vstar_err)
-        for _ in range(iterations):
-            sim.count("divergence" if divergence else "pressure")  # stats()['calls']: iterations so far
+        sim.count("divergence" if divergence else "pressure", iterations)  # stats()['calls']: iterations so far
         return iterations, error
 
     def damping_sound_speed(self) -> float:

@@ -8,8 +8,7 @@ import numpy as np
 from numba import njit, prange
 
 from ...settings import Setting
-from ..kernels import kernel_grad_factor
-from ..pairs import FASTMATH
+from ..kernels import FASTMATH, kernel_grad_factor
 from .base import PressureSolver
 
 TAIT_EXPONENT = 7.0
