@@ -364,6 +364,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--quick", action="store_true", help="a 10^3 block for 0.02 s (smoke test)")
     parser.add_argument("--install", action="store_true", help="install SPlisHSPlasH first (launch_scripts/install_peers)")
     parser.add_argument("--no-peer", action="store_true", help="our side only")
+    parser.add_argument("--cfl", type=float, help="our DFSPH's time.cfl instead of 0.4 (SPlisHSPlasH keeps its "
+                        "packaged CFL step): what a longer step costs in iterations and compression")
     parser.add_argument("--readme", action="store_true", help="write the table into README.md's speed section")
     parser.add_argument("--worker", nargs=2, metavar=("SCENE", "RESULT"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -379,8 +381,9 @@ def main(argv: list[str]) -> int:
     have_peer = peer_python().exists() and not args.no_peer
     from fountain_sim.sph.solvers import SOLVERS
 
+    our_cfl = f", our DFSPH at cfl {args.cfl:g}" if args.cfl is not None else ""
     print(f"fountain_bench peers: {CASE}{' (quick: 10^3 block)' if args.quick else ''}, {seconds:g} s simulated, "
-          f"{args.threads} threads; {load_line()}")
+          f"{args.threads} threads{our_cfl}; {load_line()}")
     if not have_peer and not args.no_peer:
         print("SPlisHSPlasH: not installed (launch_scripts/install_peers, or pass --install); our side only")
     print("\n".join(TABLE_HEAD), flush=True)
@@ -393,6 +396,8 @@ def main(argv: list[str]) -> int:
 
     for solver in args.solvers:
         scene = case_scene(solver if solver in SOLVERS else "wcsph", n_side)
+        if args.cfl is not None and solver == "dfsph":
+            scene = scene.with_overrides({"time.cfl": args.cfl})
         load = os.getloadavg()[0]
         if solver in SOLVERS:
             ours = record({"label": f"ours {solver}", "load": load, **run_ours(scene, seconds, args.threads)})
@@ -418,8 +423,9 @@ def main(argv: list[str]) -> int:
     print(f"after the runs: {load_line()}")
     if args.readme:
         cmd = ("fountain_bench peers " + " ".join(argv)).strip()
-        update_readme(f"peers-t{args.threads}", [f"**Against SPlisHSPlasH 2.19** (`{cmd}`; its dam break at radius 0.015 m, "
-                                f"{seconds:g} s simulated, {args.threads} threads; {load_line()} at the end; "
+        cfl = f"-cfl{args.cfl:g}" if args.cfl is not None else ""
+        update_readme(f"peers-t{args.threads}{cfl}", [f"**Against SPlisHSPlasH 2.19** (`{cmd}`; its dam break at radius 0.015 m, "
+                                f"{seconds:g} s simulated, {args.threads} threads{our_cfl}; {load_line()} at the end; "
                                 "the load column is the 1-minute load average as each run started):", ""]
                       + TABLE_HEAD + [table_row(r) for r in rows] + [""] + [f"- {n}" for n in notes])
     return 0

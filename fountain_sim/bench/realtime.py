@@ -36,15 +36,21 @@ HOLD_FACTOR = 0.98
 HOLD_CLOUD_HZ = 29.0
 
 
-def fountain_with(count: int, solver: str | None = None) -> tuple[Path, int]:
+def fountain_with(count: int, solver: str | None = None, cfl: float | None = None) -> tuple[Path, int]:
     """A fountain scene file whose basin water plus steady spray is about ``count`` particles (run by
-    ``solver`` with its default settings, else the scene's own); returns (path, particles at start)."""
+    ``solver`` with its default settings, else the scene's own); ``cfl`` sets ``time.cfl`` and scales
+    ``time.dt_max`` with it, as the accuracy sweep does (``validation.scene_for``). Returns (path,
+    particles at start)."""
     from fountain_sim.sph import Scene, Simulation
+    from fountain_sim.validation import CFL
 
     base = Scene.load("fountain")
     if solver and solver != base.solver:
         base = with_solver(base, solver)
     data = base.to_dict()
+    if cfl is not None:
+        data["time"]["dt_max"] = data["time"]["dt_max"] * cfl / CFL
+        data["time"]["cfl"] = cfl
     emitted = int(data["emitter"].get("rate", 300.0) * data["particles"]["lifetime"])
     depth0 = data["fluid_blocks"][0]["depth"]
     per_metre = Simulation(base).initial_count / depth0
@@ -53,12 +59,13 @@ def fountain_with(count: int, solver: str | None = None) -> tuple[Path, int]:
     data["fluid_blocks"][0]["depth"] = depth
     basin = next(b for b in data["boundaries"] if b["type"] == "basin")
     basin["height"] = max(basin["height"], depth + 0.05)
-    data["name"] = f"fountain_{count}_{base.solver}"
+    tag = f"{count}_{base.solver}" + (f"_cfl{cfl:g}" if cfl is not None else "")
+    data["name"] = f"fountain_{tag}"
     data["description"] = f"fountain with {depth:.3f} m of water in the basin (fountain_bench realtime)"
     initial = Simulation(Scene.from_dict(data)).initial_count
     data["particles"]["max_count"] = initial + emitted + 500
     WORK.mkdir(parents=True, exist_ok=True)
-    path = WORK / f"fountain_{count}_{base.solver}.yaml"
+    path = WORK / f"fountain_{tag}.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     Scene.load(str(path))  # validates
     return path, initial
@@ -156,9 +163,9 @@ def startup(listener: Listener, threads: int) -> float:
 
 
 def realtime_run(listener: Listener, count: int, solver: str | None, threads: int, window_s: float,
-                 bridge: bool) -> dict:
+                 bridge: bool, cfl: float | None = None) -> dict:
     """Run the node (and bridge) on the fountain of about ``count`` particles; measure a window."""
-    path, initial = fountain_with(count, solver)
+    path, initial = fountain_with(count, solver, cfl)
     listener.clear()
     procs = [launch(node_argv(str(path), threads), WORK / f"node_{count}.log")]
     rrd = WORK / f"bridge_{count}.rrd"
@@ -188,7 +195,7 @@ def realtime_run(listener: Listener, count: int, solver: str | None, threads: in
             "holds": factor >= HOLD_FACTOR and hz >= HOLD_CLOUD_HZ}
 
 
-def engine_run(count: int, solver: str | None, threads: int, steps: int = 500) -> dict:
+def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, cfl: float | None = None) -> dict:
     """The engine alone (no node, no ROS) on the same fountain: after one lifetime, ``steps`` steps
     timed in this process; ms per step, mean dt, the real-time factor it could reach and the stages."""
     import numba
@@ -196,7 +203,7 @@ def engine_run(count: int, solver: str | None, threads: int, steps: int = 500) -
     from fountain_sim.sph import Scene, Simulation
 
     numba.set_num_threads(threads or numba.config.NUMBA_NUM_THREADS)
-    sim = Simulation(Scene.load(str(fountain_with(count, solver)[0])))
+    sim = Simulation(Scene.load(str(fountain_with(count, solver, cfl)[0])))
     sim.advance(EMITTER_LIFETIME_S)
     stages: dict[str, float] = {}
     t0, s0 = time.perf_counter(), sim.time
@@ -217,6 +224,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--threads", type=int, default=2, help="the node's numba threads")
     parser.add_argument("--solver", choices=("wcsph", "dfsph"), help="run the fountain with this solver "
                         "(its default settings) instead of the scene's own")
+    parser.add_argument("--cfl", type=float, help="the time-step factor time.cfl (the scene's: 0.4), with "
+                        "time.dt_max scaled by cfl / 0.4: an accuracy knob whose price the accuracy sweep measures")
     parser.add_argument("--no-bridge", action="store_true", help="run the node alone")
     parser.add_argument("--startup-runs", type=int, default=2, help="launches timed (the first warms the cache)")
     parser.add_argument("--engine", action="store_true", help="time the engine alone on each count instead "
@@ -226,11 +235,12 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.quick:
         args.counts, args.window, args.startup_runs = [3000], 2.0, 1
+    what = (args.solver or "its own solver") + (f", cfl {args.cfl:g}" if args.cfl is not None else "")
     if args.engine:
-        print(f"fountain_bench realtime --engine: fountain ({args.solver or 'its own solver'}), engine alone, "
+        print(f"fountain_bench realtime --engine: fountain ({what}), engine alone, "
               f"{args.threads} threads; {load_line()}")
         for count in args.counts:
-            r = engine_run(count, args.solver, args.threads, steps=100 if args.quick else 500)
+            r = engine_run(count, args.solver, args.threads, steps=100 if args.quick else 500, cfl=args.cfl)
             stages = ", ".join(f"{k} {v:.3f}" for k, v in r["stages_ms"].items() if v >= 0.0005)
             print(f"{count:>6}: {r['particles']} particles, {r['ms_per_step']:.3f} ms/step, dt {r['dt_ms']:.3f} ms, "
                   f"{r['factor']:.3f} x real time; stages ms: {stages}")
@@ -240,7 +250,7 @@ def main(argv: list[str]) -> int:
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     WORK.mkdir(parents=True, exist_ok=True)
     bridge = not args.no_bridge
-    print(f"fountain_bench realtime: fountain ({args.solver or 'its own solver'}), 30 Hz clouds, bridge {'on (recording to .rrd)' if bridge else 'off'}, "
+    print(f"fountain_bench realtime: fountain ({what}), 30 Hz clouds, bridge {'on (recording to .rrd)' if bridge else 'off'}, "
           f"{args.threads} threads, ROS_DOMAIN_ID {domain}; {load_line()}")
     listener = Listener()
     try:
@@ -251,7 +261,7 @@ def main(argv: list[str]) -> int:
         rows = []
         for count in args.counts:
             try:
-                r = realtime_run(listener, count, args.solver, args.threads, args.window, bridge)
+                r = realtime_run(listener, count, args.solver, args.threads, args.window, bridge, args.cfl)
             except RuntimeError as e:
                 print(f"{count:>6} failed: {e}")
                 break
@@ -269,14 +279,15 @@ def main(argv: list[str]) -> int:
     print(f"after the runs: {load_line()}")
     if args.readme:
         cmd = ("fountain_bench realtime " + " ".join(argv)).strip()
-        lines = [f"**Real time and start-up** (`{cmd}`; fountain, {args.solver or 'its own solver'}, node + "
+        lines = [f"**Real time and start-up** (`{cmd}`; fountain, {what}, node + "
                  f"{'bridge' if bridge else 'no bridge'}, {args.threads} "
                  f"threads; {load_line()} at the end):", "",
                  "| particles alive | sim s / wall s | clouds Hz | holds |", "|---|---|---|---|"]
         lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {'yes' if r['holds'] else 'no'} |"
                   for r in rows]
         lines += ["", f"- {summary}", f"- start-up, launch to first cloud (cache warm): {starts[-1]:.2f} s"]
-        update_readme(f"realtime-{args.solver or 'scene'}-t{args.threads}", lines)
+        cfl = f"-cfl{args.cfl:g}" if args.cfl is not None else ""
+        update_readme(f"realtime-{args.solver or 'scene'}-t{args.threads}{cfl}", lines)
     return 0 if rows else 1
 
 

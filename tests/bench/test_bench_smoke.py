@@ -6,6 +6,8 @@ import re
 import subprocess
 import sys
 
+import pytest
+
 from fountain_sim.bench import peers
 
 NUMBER = r"[0-9][0-9.e+]*"
@@ -59,9 +61,31 @@ def test_realtime_quick_runs_node_and_bridge():
 
 
 def test_realtime_engine_times_the_engine_alone():
-    text = bench("realtime", "--engine", "--quick", "--solver", "dfsph", "--threads", "1", timeout=400.0)
-    assert re.search(rf"^\s+3000: {NUMBER} particles, {NUMBER} ms/step, dt {NUMBER} ms, {NUMBER} x real time; "
-                     rf"stages ms: .*pressure {NUMBER}", text, re.M), text
+    # --cfl 0.8: the fountain's DFSPH step is CFL-bound (7 m/s jet), 0.8 x 0.025 m / 7 m/s = 2.9 ms; above the
+    # scene's dt_max of 2 ms only if --cfl scaled dt_max too
+    text = bench("realtime", "--engine", "--quick", "--solver", "dfsph", "--threads", "1", "--cfl", "0.8",
+                 timeout=400.0)
+    found = re.search(rf"^\s+3000: {NUMBER} particles, {NUMBER} ms/step, dt ({NUMBER}) ms, {NUMBER} x real time; "
+                      rf"stages ms: .*pressure {NUMBER}", text, re.M)
+    assert found, text
+    assert 2.2 < float(found.group(1)) < 3.2, text
+    assert "fountain (dfsph, cfl 0.8), engine alone" in text, text
+
+
+def test_realtime_fountain_scene_follows_the_count_and_cfl():
+    from fountain_sim.bench.realtime import fountain_with
+    from fountain_sim.sph import Scene, Simulation
+
+    base = Scene.load("fountain").values
+    path, initial = fountain_with(3000, "dfsph", cfl=0.8)
+    scene = Scene.load(str(path))
+    assert scene.solver == "dfsph"
+    assert scene.values["time.cfl"] == 0.8
+    assert scene.values["time.dt_max"] == pytest.approx(2.0 * base["time.dt_max"])
+    assert Simulation(scene).initial_count == initial
+    assert 1000 < initial < 3000  # the basin water; the steady spray (300/s x 4 s) makes up the rest
+    plain = Scene.load(str(fountain_with(3000, "dfsph")[0])).values
+    assert plain["time.cfl"] == base["time.cfl"] and plain["time.dt_max"] == base["time.dt_max"]
 
 
 def test_readme_blocks_of_other_commands_stay(tmp_path):
