@@ -62,6 +62,7 @@ def fountain_with(count: int, solver: str | None = None, cfl: float | None = Non
     tag = f"{count}_{base.solver}" + (f"_cfl{cfl:g}" if cfl is not None else "")
     data["name"] = f"fountain_{tag}"
     data["description"] = f"fountain with {depth:.3f} m of water in the basin (fountain_bench realtime)"
+    data["particles"]["max_count"] = 2 * count + emitted + 1000  # room for the water while it is counted
     initial = Simulation(Scene.from_dict(data)).initial_count
     data["particles"]["max_count"] = initial + emitted + 500
     WORK.mkdir(parents=True, exist_ok=True)

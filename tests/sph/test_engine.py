@@ -163,3 +163,31 @@ def test_time_step_obeys_cfl_force_criterion_and_cap():
         assert dt <= 0.25 * math.sqrt(sim.spacing / amax) * (1 + 1e-12)
     sim.set("time.dt_max", 1e-5)
     assert sim.step() == pytest.approx(1e-5)
+
+
+@pytest.mark.parametrize("solver", ["wcsph", "dfsph"])
+def test_a_small_step_runs_on_one_thread(solver):
+    """Below the solver's parallel_min_particles a step runs on one thread whatever numba's thread
+    count (waking the workers costs more than they save there), so it gives the one-thread result bit
+    for bit (more threads sum the density in another order), and numba's thread count is restored."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.fail("this test needs numba to have at least 2 threads (NUMBA_NUM_THREADS)")
+    from fountain_sim.bench.peers import with_solver
+
+    scene = with_solver(Scene.load("hydrostatic_tank"), solver)
+    runs = []
+    before = numba.get_num_threads()
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            sim = Simulation(scene)
+            assert sim.pool.n < sim.solver.parallel_min_particles
+            for _ in range(30):
+                sim.step()
+            assert numba.get_num_threads() == threads
+            runs.append(sim.state.positions.copy())
+    finally:
+        numba.set_num_threads(before)
+    assert np.array_equal(runs[0], runs[1])

@@ -21,6 +21,13 @@ class PressureSolver:
     SETTINGS: tuple[Setting, ...] = ()
     #: whether the solver needs the neighbour grid and summation density
     needs_neighbours = True
+    #: the fewest particles whose step this solver runs on more than one thread (``Simulation.step``).
+    #: Below it a step is faster on one: each parallel loop wakes numba's sleeping OpenMP workers
+    #: (OMP_WAIT_POLICY=PASSIVE, fountain_sim/__init__.py), about 60 us a loop on these 2-core virtual
+    #: machines, and a step runs 20 to 50 loops. Measured 2026-12-14 with ``fountain_bench throughput
+    #: --scenes dam_break --sizes 8000,12000,16000,24000 --steps 100 --threads 1`` against ``--threads
+    #: 2``: WCSPH's 2-thread step was no faster up to 15k particles and 1.0-1.3x at 22k.
+    parallel_min_particles = 20000
 
     def __init__(self, sim: "Simulation"):
         self.sim = sim

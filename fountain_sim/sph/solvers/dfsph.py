@@ -251,6 +251,10 @@ class DFSPH(PressureSolver):
     )
     #: the fraction of last step's k a warm start applies
     WARM_START_FRACTION = 0.5
+    #: more work per particle than WCSPH, so more threads pay earlier: the peer dam break scaled to 8,000
+    #: particles took 13.9 ms per step on 1 thread and 12.6-14.3 on 2, at 15,625 29-30 against 22
+    #: (2026-12-14, the DFSPH runs of ``fountain_bench peers --no-peer``'s case at those sizes)
+    parallel_min_particles = 8000
 
     def __init__(self, sim):
         super().__init__(sim)
