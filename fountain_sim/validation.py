@@ -256,6 +256,15 @@ def default_duration(case: str) -> float:
             "fountain": 1.0}[case]
 
 
+def step_or_fail(sim: Simulation) -> float:
+    """``sim.step()``, raising where the step guard paused the run: a loop to a simulated time would
+    otherwise wait for it forever (a paused step takes no time)."""
+    dt = sim.step()
+    if dt == 0.0 and sim.guard.paused_reason is not None:
+        raise RuntimeError(f"{sim.scene.name}: {sim.guard.paused_reason}")
+    return dt
+
+
 class _Meter:
     """Steps a simulation, summing wall time, steps and particle-steps; solver iterations come from
     ``stats()['calls']`` (one 'pressure' launch per WCSPH step, one per DFSPH iteration of each solve)."""
@@ -267,7 +276,7 @@ class _Meter:
     def step(self) -> None:
         n = self.sim.pool.n
         t0 = time.perf_counter()
-        self.sim.step()
+        step_or_fail(self.sim)
         self.wall += time.perf_counter() - t0
         self.steps += 1
         self.particle_steps += n

@@ -181,6 +181,7 @@ def run_ours(scene, seconds: float, threads: int) -> dict:
     import numba
 
     from fountain_sim.sph import Simulation
+    from fountain_sim.validation import step_or_fail
 
     numba.set_num_threads(threads)
     sim = Simulation(scene)
@@ -191,7 +192,7 @@ def run_ours(scene, seconds: float, threads: int) -> dict:
     stages: dict[str, float] = {}
     while sim.time < seconds - 1e-9:
         t0 = time.perf_counter()
-        dt = sim.step()
+        dt = step_or_fail(sim)
         walls.append(time.perf_counter() - t0)
         dts.append(dt)
         iters.append(_our_iterations(sim))
@@ -400,7 +401,10 @@ def main(argv: list[str]) -> int:
             scene = scene.with_overrides({"time.cfl": args.cfl})
         load = os.getloadavg()[0]
         if solver in SOLVERS:
-            ours = record({"label": f"ours {solver}", "load": load, **run_ours(scene, seconds, args.threads)})
+            try:
+                ours = record({"label": f"ours {solver}", "load": load, **run_ours(scene, seconds, args.threads)})
+            except RuntimeError as e:  # the step guard paused the run
+                ours = record({"label": f"ours {solver}", "error": str(e)})
         else:
             ours = record({"label": f"ours {solver}", "error": f"no {solver!r} solver (have: {', '.join(SOLVERS)})"})
         if not have_peer:

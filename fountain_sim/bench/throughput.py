@@ -58,6 +58,7 @@ def measure(name: str, count: int, steps: int) -> dict:
 def target(seconds: float) -> dict:
     """WCSPH dam break, a/spacing = 32 (32,768 fluid particles), first ``seconds`` simulated."""
     from fountain_sim.sph import Scene, Simulation
+    from fountain_sim.validation import step_or_fail
 
     scene = Scene.load("dam_break").with_overrides({"fluid.spacing": 0.5 / 32})
     sim = Simulation(scene)
@@ -68,7 +69,7 @@ def target(seconds: float) -> dict:
     t0, c0 = time.perf_counter(), time.process_time()
     while sim.time < seconds:
         particle_steps += sim.pool.n
-        sim.step()
+        step_or_fail(sim)
         steps += 1
         for k, v in sim.stage_s.items():
             stage[k] = stage.get(k, 0.0) + v

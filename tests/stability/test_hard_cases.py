@@ -203,6 +203,10 @@ def test_block_at_half_the_rest_spacing_pauses_before_publishing_anything(solver
     assert "density error" in stats["paused_reason"] or "speed" in stats["paused_reason"], stats["paused_reason"]
     assert stats["rollbacks"] == sim.guard.max_retries + 1
     assert stats["time"] == 0.0 and stats["step"] == 0
+    # a loop to a simulated time (the benchmarks' and the validation runs') stops with the reason
+    from fountain_sim.validation import step_or_fail
+    with pytest.raises(RuntimeError, match="density error|speed"):
+        step_or_fail(sim)
     assert np.array_equal(sim.state.positions[rows_by_id(sim)], given)
     assert np.isfinite(sim.state.velocities).all() and not sim.state.velocities.any()
 
