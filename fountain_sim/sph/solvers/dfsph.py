@@ -38,11 +38,15 @@ pressure (Ihmsen et al. 2014); relaxation 0.5 as in IISPH keeps the Jacobi sweep
 The stopping error is that problem's residual: |e_i| where particle i has pressure, max(e_i, 0) where
 it has none.
 
-Warm start (2017 sec. 4.4): both solves start from half of last step's k (on particles that are
-compressing now, as SPlisHSPlasH's warm start). The constant-density one was off while it made the
-tank at rest churn (before issue 6's damping sound speed); with the adjoint error it adds less energy
-to the frictionless tank than a cold start (+0.54 against +0.78 J in the first second) and cuts the
-peer dam break's iterations from 11.8 to 7.7 per step at the same compression (docs/speed.md).
+Warm start (2017 sec. 4.4): the divergence solve starts from half of last step's k, the
+constant-density one from 0.6 of it (on particles that are compressing now, as SPlisHSPlasH's warm
+start). The constant-density one was off while it made the tank at rest churn (before issue 6's
+damping sound speed); with the adjoint error it adds less energy to the frictionless tank than a cold
+start (+0.54 against +0.78 J in the first second) and cut the peer dam break's iterations from 11.8 to
+7.7 per step at the same compression. 0.6 instead of 0.5 cuts them from 6.6 to 5.3 at the same
+compression (0.047 %) and lowers the tank's pressure-profile error (0.050 -> 0.039 at 0.025 m); 0.75
+broke the profile (0.28 at 0.0375 m) and 1.0 kept the tank at rest moving (0.11 m/s after 15 s) and
+added energy to the frictionless one (docs/speed.md).
 """
 from __future__ import annotations
 
@@ -249,8 +253,10 @@ class DFSPH(PressureSolver):
         Setting("dfsph.warm_start_density", "bool", True,
                 "start the constant-density solve from the previous step's stiffness too"),
     )
-    #: the fraction of last step's k a warm start applies
+    #: the fraction of last step's k the divergence solve's warm start applies (SPlisHSPlasH's 0.5)
     WARM_START_FRACTION = 0.5
+    #: the same for the constant-density solve (see the module docstring for 0.5, 0.6, 0.75 and 1.0)
+    WARM_START_FRACTION_DENSITY = 0.6
     #: more work per particle than WCSPH, so more threads pay earlier: the peer dam break scaled to 8,000
     #: particles took 13.9 ms per step on 1 thread and 12.6-14.3 on 2, at 15,625 29-30 against 22
     #: (2026-12-14, the DFSPH runs of ``fountain_bench peers --no-peer``'s case at those sizes)
@@ -286,11 +292,11 @@ class DFSPH(PressureSolver):
         """Jacobi iterations on ``vel`` (see ``_jacobi``) over this step's ``PairCache``."""
         sim, v, c, nl = self.sim, self.sim.values, self.pairs, self.sim.neighbours
         on = v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]
+        fraction = self.WARM_START_FRACTION if divergence else self.WARM_START_FRACTION_DENSITY
         iterations, error = _jacobi(
             sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
             c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence, self.factor,
-            warm,
-            self.WARM_START_FRACTION if on else 0.0, tolerance, v["dfsph.max_iterations"], vel, self.ksum, self.k,
+            warm, fraction if on else 0.0, tolerance, v["dfsph.max_iterations"], vel, self.ksum, self.k,
             self.vstar_err)
         sim.count("divergence" if divergence else "pressure", iterations)  # stats()['calls']: iterations so far
         return iterations, error
