@@ -101,8 +101,19 @@ def test_surface_reaches_the_recording_and_leaves_the_cloud_stream_alone(start_b
     np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-3)
     top_normals = n[v[:, 2] > top - 0.1 * SPACING_M]
     assert len(top_normals) and (top_normals[:, 2] > 0.9).all()  # outward, up on the flat top
-    # Only spray at the end: the surface is cleared (the last entry is a Clear, not a mesh).
-    assert column(surface[-1:], "Clear:is_recursive")[-1:] == [[False]], surface[-1][2].schema.names
+    # Only spray at the end: the surface is cleared (the latest entry on sim_time is a Clear, not a mesh).
+    # Latest by time, not by place in the file: Rerun's batcher may write a Clear's chunk before the
+    # chunk of a mesh logged earlier (seen once: the 2.9 s mesh after the 3.0 s Clear).
+    entries = []  # (sim_time, is a Clear, is a mesh)
+    for _, _, batch in surface:
+        names, rows = batch.schema.names, batch.num_rows
+        clear = batch.column("Clear:is_recursive").to_pylist() if "Clear:is_recursive" in names else [None] * rows
+        mesh = (batch.column("Mesh3D:vertex_positions").to_pylist() if "Mesh3D:vertex_positions" in names
+                else [None] * rows)
+        entries += [(t, c is not None, m is not None)
+                    for t, c, m in zip(batch.column("sim_time").to_pylist(), clear, mesh)]
+    latest = max(entries, key=lambda e: e[0])
+    assert latest[1] and not latest[2], sorted(entries)[-3:]
 
 
 def test_surface_parameters_are_the_declared_surface_settings(start_bridge, ros, tmp_path):
