@@ -57,13 +57,15 @@ def _near(pos, n, px, py, pz, radius, out):
 
 
 @njit(cache=True)
-def _place_density(cpos, crho, cmass, nc, wpos, wpsi, wrows, nw, px, py, pz, m, h, kind, limit):
+def _place_density(cpos, crho, cmass, nc, wpos, wpsi, wrows, nw, px, py, pz, m, h, kind, limit, cw):
     """Summation density [kg/m^3] a particle of mass ``m`` [kg] placed at p would have (itself, the
     nc fluid candidates, the nw wall rows ``wrows``), or -1 if it or any candidate (whose density is
-    ``crho``) would exceed ``limit``; when it fits, its share is added to ``crho``."""
+    ``crho``) would exceed ``limit``; when it fits, its share is added to ``crho``. ``cw``: scratch for
+    the candidates' kernel values."""
     rho = m * kernel_w(0.0, h, kind)
     for k in range(nc):
         w = kernel_w(math.sqrt((cpos[k, 0] - px) ** 2 + (cpos[k, 1] - py) ** 2 + (cpos[k, 2] - pz) ** 2), h, kind)
+        cw[k] = w
         if w > 0.0:
             if crho[k] + m * w > limit:
                 return -1.0
@@ -75,8 +77,7 @@ def _place_density(cpos, crho, cmass, nc, wpos, wpsi, wrows, nw, px, py, pz, m, 
     if rho > limit:
         return -1.0
     for k in range(nc):
-        crho[k] += m * kernel_w(math.sqrt((cpos[k, 0] - px) ** 2 + (cpos[k, 1] - py) ** 2 + (cpos[k, 2] - pz) ** 2),
-                                h, kind)
+        crho[k] += m * cw[k]
     return rho
 
 
@@ -116,6 +117,7 @@ class FountainEmitter:
         self._cpos = np.zeros((2 * self.MAX_NEAR, 3))
         self._crho = np.zeros(2 * self.MAX_NEAR)
         self._cmass = np.zeros(2 * self.MAX_NEAR)
+        self._cw = np.zeros(2 * self.MAX_NEAR)
 
     def on_change(self, key: str, value) -> None:
         if key == "emitter.speeds":
@@ -170,7 +172,7 @@ class FountainEmitter:
             if dense:
                 rho = -1.0 if nc == self._crho.size else _place_density(
                     self._cpos, self._crho, self._cmass, nc, sim.walls.position, sim.walls.psi, self._near_wall, nw,
-                    p[0], p[1], p[2], sim.particle_mass, sim.support, sim.kernel, v["fluid.rest_density"])
+                    p[0], p[1], p[2], sim.particle_mass, sim.support, sim.kernel, v["fluid.rest_density"], self._cw)
                 if rho < 0.0:
                     break
                 self._cpos[nc], self._crho[nc], self._cmass[nc] = p, rho, sim.particle_mass
