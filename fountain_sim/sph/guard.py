@@ -10,9 +10,14 @@ until then, and then grows back by ``regrow`` per good step. A compression is fo
 one that compressed the fluid is the one retried. If no retry helps, the simulation pauses (steps
 do nothing, the last good state stays published) and ``paused_reason`` says why.
 
-A snapshot copies the alive rows of every pool field into buffers kept between steps (no allocation
-once sized), plus the scalar state of the simulation, its solver, effects and emitter, and the
-random generator, so a rolled-back step is re-taken exactly as a first try would have been.
+A snapshot holds the particle state and the scalar state of the simulation, its solver, effects
+and emitter, and the random generator, so a rolled-back step is re-taken exactly as a first try
+would have been. The guard's snapshots copy no particle rows when the step reorders the pool by grid
+cell (every step that uses the grid does so first): they pin the pool's current buffer set, which
+the reorder leaves as it was (state.py), and a rollback switches back to it. A step without the grid
+(a ballistic spray) writes the current set itself, so there they copy the alive rows, into buffers
+kept between steps. Measured on the 32k peer dam break at 2 threads: the copy took 0.3-0.6 ms of a
+12-35 ms step.
 """
 from __future__ import annotations
 
@@ -62,10 +67,15 @@ def scan_state(pos, vel, density, n, rest_density, check_density):
 
 
 class Snapshot:
-    """The state before one step: pool rows in reusable buffers, counters, component scalars, rng."""
+    """The state before one step: pool rows in reusable buffers (or, ``pinned``, the pool's buffer set
+    itself), counters, component scalars, rng."""
 
-    def __init__(self):
+    def __init__(self, pinned: bool = False):
         self.valid = False
+        #: pin the pool's buffer set instead of copying rows, where the step reorders the pool first
+        self.pinned = pinned
+        #: (pool, buffer set) this snapshot pins, or None
+        self.pin: tuple | None = None
         self.buffers: dict[str, np.ndarray] = {}
         self.n = 0
         self.next_id = 0
@@ -78,11 +88,15 @@ class Snapshot:
     def save(self, sim: "Simulation") -> None:
         pool = sim.pool
         n = pool.n
-        for name, a in pool.arrays.items():
-            buf = self.buffers.get(name)
-            if buf is None or buf.shape[0] < n:
-                buf = self.buffers[name] = np.empty((max(n, 1),) + a.shape[1:], dtype=a.dtype)
-            np.copyto(buf[:n], a[:n])
+        self.release()
+        if self.pinned and sim.uses_grid:
+            self.pin = (pool, pool.pin())
+        else:
+            for name, a in pool.arrays.items():
+                buf = self.buffers.get(name)
+                if buf is None or buf.shape[0] < n:
+                    buf = self.buffers[name] = np.empty((max(n, 1),) + a.shape[1:], dtype=a.dtype)
+                np.copyto(buf[:n], a[:n])
         self.n, self.next_id, self.free_ids = n, pool.next_id, list(pool.free_ids)
         self.counters = {k: getattr(sim, k) for k in SIM_COUNTERS}
         self.calls = dict(sim.calls)
@@ -90,14 +104,25 @@ class Snapshot:
         self.rng_state = sim.rng.bit_generator.state
         self.valid = True
 
+    def release(self) -> None:
+        """Unpin the pool's buffer set (a pinned snapshot keeps it from reuse until then)."""
+        if self.pin is not None:
+            pool, index = self.pin
+            pool.unpin(index)
+            self.pin = None
+
     def restore(self, sim: "Simulation") -> None:
         pool = sim.pool
         n = self.n
-        for name, a in pool.arrays.items():
-            if name in self.buffers:
-                np.copyto(a[:n], self.buffers[name][:n])
-            else:  # a field the step registered: as new as it was then
-                a[:n] = 0
+        if self.pin is not None:
+            assert self.pin[0] is pool, "a pinned snapshot restores into the pool it pinned"
+            pool.activate(self.pin[1])  # a field the step registered is zero there: as new as it was then
+        else:
+            for name, a in pool.arrays.items():
+                if name in self.buffers:
+                    np.copyto(a[:n], self.buffers[name][:n])
+                else:  # a field the step registered: as new as it was then
+                    a[:n] = 0
         pool.n, pool.next_id, pool.free_ids = n, self.next_id, deque(self.free_ids)
         for k, v in self.counters.items():
             setattr(sim, k, v)
@@ -134,8 +159,8 @@ class StepGuard:
         self._dt_cap = math.inf
         self._strikes = 0            # rollbacks since a step from beyond the last failed state passed
         self._trouble_time = -math.inf  # time [s] of the latest state that failed a check
-        self._before = Snapshot()    # state before the step being taken
-        self._earlier = Snapshot()   # state before the step before it
+        self._before = Snapshot(pinned=True)   # state before the step being taken
+        self._earlier = Snapshot(pinned=True)  # state before the step before it
 
     # ------------------------------------------------------------------ checks
     def reference_speed(self) -> float:
@@ -188,6 +213,9 @@ class StepGuard:
             while True:
                 sim._dt_limit = min(outer_limit, self._dt_cap, self.shrink * failed_dt)
                 dt = sim.solver.step()
+                if self._before.pin is not None and sim.pool.current_set == self._before.pin[1]:
+                    raise RuntimeError(f"{sim.solver.name} step did not reorder the pool before writing it: "
+                                       "the guard's pinned snapshot is lost")
                 found = self.problem()
                 if found is None:
                     if not first_try:

@@ -8,6 +8,11 @@ which the emitter re-launches them before creating new ones.
 
 Fields are registered by name, so a solver can add per-particle arrays (DFSPH's stiffness
 factors, warm-start values) that are reordered, retired and snapshotted like the rest.
+
+Each field has a ring of buffer sets (three to start with). ``reorder`` gathers the current set into
+a free one and makes that current, so the set it leaves is the state as it was before the step
+began, untouched for as long as it is pinned: the step guard pins it instead of copying it
+(``pin`` / ``activate``), and a rollback is a switch back to it.
 """
 from __future__ import annotations
 
@@ -92,10 +97,13 @@ class ParticleState:
         self.free_ids: deque[int] = deque()
         self._spec: dict[str, tuple] = {}
         self.arrays: dict[str, np.ndarray] = {}
-        self._spare: dict[str, np.ndarray] = {}
+        #: name -> one array per buffer set; ``arrays[name]`` is ``_ring[name][_current]``
+        self._ring: dict[str, list[np.ndarray]] = {}
+        self._sets = 3
+        self._current = 0
+        self._pins = [0] * self._sets
         for name, (shape, dtype) in self.BASE_FIELDS.items():
             self.add_field(name, shape, dtype)
-        self._order_spare = np.zeros(self.capacity, dtype=np.int64)
         self._move_src = np.zeros(self.capacity, dtype=np.int64)
         self._move_dst = np.zeros(self.capacity, dtype=np.int64)
         self._removal = np.zeros(self.capacity, dtype=np.int64)
@@ -105,8 +113,8 @@ class ParticleState:
         """Register a per-particle array (reordered, retired and snapshotted with the rest)."""
         if name not in self._spec:
             self._spec[name] = (tuple(shape), dtype)
-            self.arrays[name] = np.zeros((self.capacity,) + tuple(shape), dtype=dtype)
-            self._spare[name] = np.zeros_like(self.arrays[name])
+            self._ring[name] = [np.zeros((self.capacity,) + tuple(shape), dtype=dtype) for _ in range(self._sets)]
+            self.arrays[name] = self._ring[name][self._current]
         return self.arrays[name]
 
     def __getattr__(self, name):
@@ -124,28 +132,65 @@ class ParticleState:
         """Enlarge the pool (between steps only: it allocates)."""
         if capacity <= self.capacity:
             return
-        for name, a in self.arrays.items():
-            b = np.zeros((capacity,) + a.shape[1:], dtype=a.dtype)
-            b[: self.n] = a[: self.n]
-            self.arrays[name] = b
-            self._spare[name] = np.zeros_like(b)
+        for name, ring in self._ring.items():
+            for k, a in enumerate(ring):  # every set, so a pinned one stays a valid state
+                b = np.zeros((capacity,) + a.shape[1:], dtype=a.dtype)
+                b[: a.shape[0]] = a
+                ring[k] = b
+            self.arrays[name] = ring[self._current]
         self.capacity = capacity
-        self._order_spare = np.zeros(capacity, dtype=np.int64)
         self._move_src = np.zeros(capacity, dtype=np.int64)
         self._move_dst = np.zeros(capacity, dtype=np.int64)
         self._removal = np.zeros(capacity, dtype=np.int64)
 
     # ------------------------------------------------------------------ bulk operations
     def reorder(self, order: np.ndarray) -> None:
-        """Permute the alive rows: new row k is old row order[k] (double-buffered, no allocation)."""
+        """Permute the alive rows: new row k is old row order[k], gathered into a free buffer set that
+        becomes current; the set left behind keeps the old state (no allocation while one is free)."""
         n = self.n
+        target = self._free_set()
         for name, a in self.arrays.items():
-            spare = self._spare[name]
+            dst = self._ring[name][target]
             if a.ndim == 2:
-                _gather_2d(a, order, n, spare)
+                _gather_2d(a, order, n, dst)
             else:
-                _gather_1d(a, order, n, spare)
-            self.arrays[name], self._spare[name] = spare, a
+                _gather_1d(a, order, n, dst)
+        self._switch(target)
+
+    # ------------------------------------------------------------------ buffer sets (zero-copy snapshots)
+    @property
+    def current_set(self) -> int:
+        """Index of the buffer set ``arrays`` are."""
+        return self._current
+
+    def pin(self) -> int:
+        """Keep the current set from being reordered into until ``unpin``; returns its index. It stays the
+        state it is now only if nothing writes the arrays before the next ``reorder`` moves off it."""
+        self._pins[self._current] += 1
+        return self._current
+
+    def unpin(self, index: int) -> None:
+        self._pins[index] -= 1
+
+    def activate(self, index: int) -> None:
+        """Make buffer set ``index`` current (a rollback to a pinned set; n and ids are the caller's)."""
+        self._switch(index)
+
+    def _switch(self, index: int) -> None:
+        self._current = index
+        for name, ring in self._ring.items():
+            self.arrays[name] = ring[index]
+
+    def _free_set(self) -> int:
+        """A set neither current nor pinned; a new one if all are taken (more pins than the guard's two)."""
+        for k in range(self._sets):
+            if k != self._current and self._pins[k] == 0:
+                return k
+        for ring in self._ring.values():
+            ring.append(np.zeros_like(ring[0]))
+        self._pins.append(0)
+        self._sets += 1
+        return self._sets - 1
 
     def remove_rows(self, rows_desc: np.ndarray) -> None:
         """Retire the given rows (strictly descending); their ids join the free list."""

@@ -31,11 +31,14 @@ def main(steps: int = 100) -> None:
         plain = [per_step_ms(sim.solver.step, steps), 0.0]
         guarded = [per_step_ms(guard.step, steps), 0.0]
         plain[1], guarded[1] = per_step_ms(sim.solver.step, steps), per_step_ms(guard.step, steps)
-        snap = Snapshot()
+        snap, pinned = Snapshot(), Snapshot(pinned=True)
         save = per_step_ms(lambda: snap.save(sim), steps)
+        pin = per_step_ms(lambda: pinned.save(sim), steps)
+        pinned.release()
         check = per_step_ms(guard.problem, steps)
         print(f"{name:17s} {sim.pool.n:6d} particles  ms/step: solver step {plain[0]:.2f} / {plain[1]:.2f}, "
-              f"guarded {guarded[0]:.2f} / {guarded[1]:.2f}; snapshot {save:.3f}, checks {check:.3f}")
+              f"guarded {guarded[0]:.2f} / {guarded[1]:.2f}; snapshot copied {save:.3f}, pinned (the guard's) "
+              f"{pin:.3f}, checks {check:.3f}")
 
 
 if __name__ == "__main__":
