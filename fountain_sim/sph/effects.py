@@ -35,6 +35,12 @@ class Effect:
     def accelerate(self) -> None:
         """Add this effect's acceleration to ``sim.pool.acceleration``."""
 
+    def uniform_acceleration(self) -> tuple[float, float, float] | None:
+        """The acceleration [m/s^2] this effect gives every particle alike, or None. The simulation adds
+        it while it resets the accelerations, in the same pass (a loop of its own would cost one more
+        pass over the particles and, on more threads, one more wake-up of the workers)."""
+        return None
+
     def after_integration(self, dt: float) -> None:
         """Act on the integrated positions/velocities (collisions)."""
 
@@ -44,14 +50,6 @@ class Effect:
 
 
 # ---------------------------------------------------------------------------------------- gravity
-@njit(cache=True, parallel=True)
-def _add_constant(acc, n, gx, gy, gz):
-    for i in prange(n):
-        acc[i, 0] += gx
-        acc[i, 1] += gy
-        acc[i, 2] += gz
-
-
 class Gravity(Effect):
     """Uniform body acceleration; z-up frames (REP 103), so the default points along -z."""
 
@@ -59,10 +57,9 @@ class Gravity(Effect):
     SETTINGS = (Setting("gravity", "float[]", [0.0, 0.0, -9.81], "gravitational acceleration", unit="m/s^2",
                         minimum=-1000.0, maximum=1000.0, length=3),)
 
-    def accelerate(self) -> None:
+    def uniform_acceleration(self) -> tuple[float, float, float]:
         g = self.sim.values["gravity"]
-        _add_constant(self.sim.pool.arrays["acceleration"], self.sim.pool.n, g[0], g[1], g[2])
-        self.sim.count(self.name)
+        return g[0], g[1], g[2]
 
 
 # -------------------------------------------------------------------------------------- viscosity

@@ -33,6 +33,28 @@ from .state import BLOCK, ParticleState
 #: the force criterion dt <= FORCE_FACTOR sqrt(spacing / max |a|) (Monaghan 1992, sec. 10.3)
 FORCE_FACTOR = 0.25
 
+#: the fewest particles whose grid stage (the cell sort and the reorder's gathers: about ten parallel
+#: loops that each stream an array or two) runs on more than one thread. Each parallel loop wakes the
+#: sleeping workers (see ``PressureSolver.parallel_min_particles``); below this the gathers take less
+#: than the wake-ups. Measured 2026-12-14 on the peer dam break rescaled (``fountain_bench peers``'
+#: case, WCSPH, 2 threads, the stage alone): 1.52 -> 0.76 ms at 32,768 particles and 1.90 -> 1.25 ms at
+#: 50,653 on one thread, but 2.62 -> 3.19 ms at 97,336 and 5.0 -> 5.9 ms at 195,112.
+GRID_PARALLEL_MIN = 75000
+
+
+@contextmanager
+def numba_threads(count: int | None):
+    """Run the block on ``count`` numba threads, restoring the thread count after (None: unchanged)."""
+    most = numba.get_num_threads()
+    if count is None or count >= most:
+        yield
+        return
+    numba.set_num_threads(count)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(most)
+
 
 @njit(cache=True, parallel=True)
 def _symplectic_euler(pos, vel, acc, age, n, dt):
@@ -45,20 +67,23 @@ def _symplectic_euler(pos, vel, acc, age, n, dt):
 
 
 @njit(cache=True, parallel=True)
-def _max_norm(v, n):
-    """max_i |v_i| over the first n rows."""
-    m = 0.0
+def _max_norms(v, a, n):
+    """(max_i |v_i|, max_i |a_i|) over the first n rows, in one parallel loop."""
+    mv = 0.0
+    ma = 0.0
     for i in prange(n):
-        s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
-        m = max(m, s)
-    return math.sqrt(m)
+        mv = max(mv, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2])
+        ma = max(ma, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2])
+    return math.sqrt(mv), math.sqrt(ma)
 
 
 @njit(cache=True, parallel=True)
-def _zero(a, n):
+def _fill3(a, n, x, y, z):
+    """a[:n] = (x, y, z)."""
     for i in prange(n):
-        for k in range(a.shape[1]):
-            a[i, k] = 0.0
+        a[i, 0] = x
+        a[i, 1] = y
+        a[i, 2] = z
 
 
 class StateView(dict):
@@ -213,7 +238,7 @@ class Simulation:
         """Sort particles by grid cell and reorder every particle array into that order."""
         if not self.uses_grid:
             return
-        with self.timed("grid"):
+        with self.timed("grid"), numba_threads(1 if self.pool.n < GRID_PARALLEL_MIN else None):
             self.walls.share_table(self.grid)
             order = self.grid.sort(self.pool.arrays["position"], self.pool.n)
             self.pool.reorder(order)
@@ -229,9 +254,16 @@ class Simulation:
             self.count("density")
 
     def apply_effects(self) -> None:
-        """Reset the acceleration and let every listed effect add to it."""
+        """Reset the acceleration to the effects' uniform accelerations (gravity), then let every listed
+        effect add its own."""
         with self.timed("forces"):
-            _zero(self.pool.arrays["acceleration"], self.pool.n)
+            base = [0.0, 0.0, 0.0]
+            for effect in self.effects:
+                uniform = effect.uniform_acceleration()
+                if uniform is not None:
+                    base = [b + u for b, u in zip(base, uniform)]
+                    self.count(effect.name)
+            _fill3(self.pool.arrays["acceleration"], self.pool.n, base[0], base[1], base[2])
             for effect in self.effects:
                 effect.accelerate()
 
@@ -241,8 +273,7 @@ class Simulation:
         past the end of an ``advance``."""
         v, st = self.values, self.pool
         dt = v["time.dt_max"]
-        vmax = _max_norm(st.arrays["velocity"], st.n)
-        amax = _max_norm(st.arrays["acceleration"], st.n)
+        vmax, amax = _max_norms(st.arrays["velocity"], st.arrays["acceleration"], st.n)
         if sound_speed + vmax > 0.0:
             dt = min(dt, v["time.cfl"] * self.spacing / (sound_speed + vmax))
         if amax > 0.0:
@@ -300,14 +331,7 @@ class Simulation:
         4.9 on two)."""
         t0 = time.perf_counter()
         self.stage_s = {}
-        most = numba.get_num_threads()
-        if most > 1 and self.pool.n < self.solver.parallel_min_particles:
-            numba.set_num_threads(1)
-            try:
-                dt = self.guard.step()
-            finally:
-                numba.set_num_threads(most)
-        else:
+        with numba_threads(1 if self.pool.n < self.solver.parallel_min_particles else None):
             dt = self.guard.step()
         if dt > 0.0:
             self.time += dt

@@ -15,7 +15,7 @@ TAIT_EXPONENT = 7.0
 
 
 @njit(cache=True, parallel=True)
-def equation_of_state(density, n, rest_density, stiffness, tait, clamp_negative, out):
+def equation_of_state(density, n, rest_density, stiffness, tait, clamp_negative, out, scaled):
     """p = B ((rho/rho0)^7 - 1) (Tait, Becker & Teschner 2007 eq. 6) or the report's linear
     p = B (rho/rho0 - 1) = k (rho - rho0) with k = B / rho0 (its Fig. 4). B is ``stiffness`` [Pa].
 
@@ -23,6 +23,9 @@ def equation_of_state(density, n, rest_density, stiffness, tait, clamp_negative,
     so there p < 0 would act as an artificial tension that pulls surface and spray particles into
     clumps (the tensile instability); clamping keeps free jets and splashes free, at the price of no
     cohesion.
+
+    ``scaled`` gets p / rho^2, the per-particle factor of the pressure force (computed here, in the
+    same pass, rather than in a loop of its own: each parallel loop costs a wake-up of the workers).
     """
     for i in prange(n):
         ratio = density[i] / rest_density
@@ -33,6 +36,7 @@ def equation_of_state(density, n, rest_density, stiffness, tait, clamp_negative,
         if clamp_negative and p < 0.0:
             p = 0.0
         out[i] = p
+        scaled[i] = p / (density[i] * density[i])
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -45,10 +49,9 @@ def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, ki
     p_b = max(p_i + rho_i g.(x_b - x_i), 0) (the pairwise form of Adami et al. 2012 eq. 27). With the
     plain mirror p_b = p_i the bottom layer of resting water gets half the support it needs (the
     pressure it sees below is not higher than its own) and a column at rest sags and rings.
-    ``scaled`` is scratch for p_j / rho_j^2, computed once per particle instead of once per pair.
+    ``scaled`` holds p_j / rho_j^2 (``equation_of_state`` fills it), once per particle instead of once
+    per pair.
     """
-    for i in prange(n):
-        scaled[i] = pressure[i] / (density[i] * density[i])
     for i in prange(n):
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         inv_rho2 = 1.0 / (density[i] * density[i])
@@ -112,13 +115,14 @@ class WCSPH(PressureSolver):
         v = sim.values
         n = st.n
         a = st.arrays
+        scaled = self._scratch()
         equation_of_state(a["density"], n, v["fluid.rest_density"], v["fluid.stiffness"],
-                          v["fluid.eos"] == "tait", v["fluid.clamp_negative_pressure"], a["pressure"])
+                          v["fluid.eos"] == "tait", v["fluid.clamp_negative_pressure"], a["pressure"], scaled)
         nl, b = sim.neighbours, sim.walls
         g = v.get("gravity", (0.0, 0.0, 0.0))
         pressure_acceleration(a["position"], a["mass"], a["density"], a["pressure"], n, nl.nbr, nl.count,
                               sim.support, sim.kernel, b.position, b.psi, nl.wall_nbr, nl.wall_count,
-                              g[0], g[1], g[2], a["acceleration"], self._scratch())
+                              g[0], g[1], g[2], a["acceleration"], scaled)
         sim.count("pressure")
         self.iterations = 1
 
