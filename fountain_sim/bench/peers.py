@@ -315,8 +315,15 @@ def _worker(scene_path: str, result_path: str) -> int:
 
 # ------------------------------------------------------------------------------------------ output
 def load_line() -> str:
+    """The load average, and numba's threading layer (ours; SPlisHSPlasH runs OpenMP)."""
+    import numba
+
+    from fountain_sim.sph.simulation import wakeups_are_slow
+
+    wakeups_are_slow()  # starts the layer if no parallel loop ran yet
     one, five, _ = os.getloadavg()
-    return f"load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cores"
+    return (f"load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cores, "
+            f"numba layer {numba.threading_layer()}")
 
 
 TABLE_HEAD = ["| run | particles | wall s/sim s | ms/step | mean dt ms | particle-steps/s | iterations | "

@@ -81,9 +81,9 @@ NODE_SETTINGS = SettingGroup([
     Setting("stats_rate", "float", 5.0, "rate of /fountain/stats", unit="Hz", minimum=0.1, maximum=100.0),
     Setting("frame_id", "str", "fountain", "frame of the published cloud, stats and geometry"),
     Setting("publish_clock", "bool", True, "publish simulation time on /clock"),
-    Setting("threads", "int", 1, "threads the numba kernels use at most (0: all cores; a step of fewer "
-            "particles than the solver's parallel_min_particles runs on one). 1 is the default because a "
-            "parallel kernel stalls whenever another process holds one of its cores", minimum=0,
+    Setting("threads", "int", 1, "threads the numba kernels use at most (0: all cores). 1 is the default: "
+            "the bridge and a viewer share the cores, and with the bridge on, 2 threads held about the same "
+            "real-time factor as 1 (docs/speed.md)", minimum=0,
             maximum=int(os.environ.get("NUMBA_NUM_THREADS", os.cpu_count() or 1))),
 ])
 

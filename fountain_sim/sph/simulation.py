@@ -34,12 +34,36 @@ from .state import BLOCK, ParticleState
 FORCE_FACTOR = 0.25
 
 #: the fewest particles whose grid stage (the cell sort and the reorder's gathers: about ten parallel
-#: loops that each stream an array or two) runs on more than one thread. Each parallel loop wakes the
-#: sleeping workers (see ``PressureSolver.parallel_min_particles``); below this the gathers take less
-#: than the wake-ups. Measured 2026-12-14 on the peer dam break rescaled (``fountain_bench peers``'
+#: loops that each stream an array or two) runs on more than one thread, on numba's OpenMP layer
+#: (``wakeups_are_slow``). Each parallel loop wakes its sleeping workers; below this the gathers take
+#: less than the wake-ups. Measured 2026-12-14 on the peer dam break rescaled (``fountain_bench peers``'
 #: case, WCSPH, 2 threads, the stage alone): 1.52 -> 0.76 ms at 32,768 particles and 1.90 -> 1.25 ms at
-#: 50,653 on one thread, but 2.62 -> 3.19 ms at 97,336 and 5.0 -> 5.9 ms at 195,112.
+#: 50,653 on one thread, but 2.62 -> 3.19 ms at 97,336 and 5.0 -> 5.9 ms at 195,112. On TBB one and two
+#: threads took the same (0.83 / 0.85 ms at 32,768, 2.61 / 2.57 at 97,336).
 GRID_PARALLEL_MIN = 75000
+
+_LAYER: list[str] = []
+
+
+@njit(cache=True, parallel=True)
+def _start_threads(a):
+    for i in prange(a.shape[0]):
+        a[i] = i
+
+
+def wakeups_are_slow() -> bool:
+    """Whether numba runs its parallel loops on its OpenMP layer, whose sleeping workers
+    (OMP_WAIT_POLICY=PASSIVE, fountain_sim/__init__.py) take about 60 us to wake for each loop; TBB's
+    (numba's first choice, installed with fountain_sim) take a few. Where they are slow, small steps
+    and the grid stage run on one thread (``PressureSolver.parallel_min_particles``,
+    ``GRID_PARALLEL_MIN``)."""
+    if not _LAYER:
+        try:
+            _LAYER.append(numba.threading_layer())
+        except ValueError:  # no parallel loop has run yet: the layer is chosen by the first one
+            _start_threads(np.zeros(2))
+            _LAYER.append(numba.threading_layer())
+    return _LAYER[0] == "omp"
 
 
 @contextmanager
@@ -238,7 +262,8 @@ class Simulation:
         """Sort particles by grid cell and reorder every particle array into that order."""
         if not self.uses_grid:
             return
-        with self.timed("grid"), numba_threads(1 if self.pool.n < GRID_PARALLEL_MIN else None):
+        few = self.pool.n < GRID_PARALLEL_MIN and wakeups_are_slow()
+        with self.timed("grid"), numba_threads(1 if few else None):
             self.walls.share_table(self.grid)
             order = self.grid.sort(self.pool.arrays["position"], self.pool.n)
             self.pool.reorder(order)
@@ -325,13 +350,14 @@ class Simulation:
     def step(self) -> float:
         """One time step, under the step guard (guard.py); returns dt [s], or 0.0 while paused.
 
-        It runs on numba's thread count (``numba.set_num_threads``), or on one thread while the pool
-        holds fewer particles than the solver's ``parallel_min_particles``: there waking the workers
-        costs more than they save (a 1,840-particle DFSPH fountain: 2.3 ms per step on one thread,
-        4.9 on two)."""
+        It runs on numba's thread count (``numba.set_num_threads``), or, on numba's OpenMP layer
+        (``wakeups_are_slow``), on one thread while the pool holds fewer particles than the solver's
+        ``parallel_min_particles``: there waking the workers costs more than they save (a
+        1,840-particle DFSPH fountain: 2.3 ms per step on one thread, 4.9 on two)."""
         t0 = time.perf_counter()
         self.stage_s = {}
-        with numba_threads(1 if self.pool.n < self.solver.parallel_min_particles else None):
+        few = self.pool.n < self.solver.parallel_min_particles and wakeups_are_slow()
+        with numba_threads(1 if few else None):
             dt = self.guard.step()
         if dt > 0.0:
             self.time += dt

@@ -165,16 +165,32 @@ def test_time_step_obeys_cfl_force_criterion_and_cap():
     assert sim.step() == pytest.approx(1e-5)
 
 
+def test_numba_runs_on_its_tbb_layer():
+    """fountain_sim installs tbb and preloads its library (fountain_sim/__init__.py), so numba's parallel
+    loops run on TBB, whose workers wake in microseconds (OpenMP's sleeping ones: about 60 us a loop)."""
+    import numba
+
+    from fountain_sim.sph.simulation import wakeups_are_slow
+
+    Simulation(Scene.load("dam_break")).step()
+    assert numba.threading_layer() == "tbb"
+    assert not wakeups_are_slow()
+
+
 @pytest.mark.parametrize("solver", ["wcsph", "dfsph"])
-def test_a_small_step_runs_on_one_thread(solver):
-    """Below the solver's parallel_min_particles a step runs on one thread whatever numba's thread
-    count (waking the workers costs more than they save there), so it gives the one-thread result bit
-    for bit (more threads sum the density in another order), and numba's thread count is restored."""
+def test_a_small_step_runs_on_one_thread_where_wakeups_are_slow(solver, monkeypatch):
+    """Where numba's workers are slow to wake (its OpenMP layer: forced here, this environment runs
+    TBB), a step below the solver's parallel_min_particles runs on one thread whatever numba's thread
+    count, so it gives the one-thread result bit for bit (more threads sum the density in another
+    order), and numba's thread count is restored."""
     import numba
 
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.fail("this test needs numba to have at least 2 threads (NUMBA_NUM_THREADS)")
     from fountain_sim.bench.peers import with_solver
+    from fountain_sim.sph import simulation
+
+    monkeypatch.setattr(simulation, "wakeups_are_slow", lambda: True)
 
     scene = with_solver(Scene.load("hydrostatic_tank"), solver)
     runs = []

@@ -65,3 +65,40 @@ def test_dfsph_closed_form_wall_sum_equals_the_wall_loop(tank, lift):
         results.append(vel)
     assert np.abs(results[1]).max() > 0
     np.testing.assert_allclose(results[0], results[1], rtol=1e-5, atol=1e-6 * np.abs(results[1]).max())
+
+
+def test_the_solve_residual_is_the_same_sum_at_any_thread_count():
+    """dfsph_errors sums its residual in fixed blocks, then in block order: the same bits on 1 and 2
+    threads (and on TBB, whose scheduling orders a plain prange reduction differently run to run), so
+    identical runs stop their solves after identical iteration counts. (A plain prange sum gave
+    146.09381205404918 on 1 thread and ...4920 on 2 here.)"""
+    import numba
+
+    from fountain_sim.bench.peers import case_scene
+    from fountain_sim.sph.solvers.dfsph import RESIDUAL_BLOCKS, dfsph_errors
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.fail("this test needs numba to have at least 2 threads (NUMBA_NUM_THREADS)")
+    sim = Simulation(case_scene("dfsph", 16))  # 4,096 particles: enough for the threads to split the sum
+    for _ in range(3):
+        sim.step()
+    sim.update_neighbours()
+    sim.compute_density()
+    sim.solver.pairs.update(sim)
+    c, nl = sim.solver.pairs, sim.neighbours
+    a, n = sim.pool.arrays, sim.pool.n
+    rng = np.random.default_rng(7)
+    vel = rng.standard_normal((n, 3))
+    ksum = np.where(rng.random(n) < 0.5, rng.random(n), 0.0)
+    factor = rng.random(n)
+    totals = []
+    before = numba.get_num_threads()
+    try:
+        for threads in (1, 2, 2, 1, 2):
+            numba.set_num_threads(threads)
+            k_out = np.zeros(n)
+            totals.append(dfsph_errors(vel, a["density"], n, nl.nbr, nl.count, nl.wall_count, c.fluid, c.wall_sum,
+                                       1000.0, 1e-3, False, factor, ksum, 1.0, k_out, np.empty(RESIDUAL_BLOCKS)))
+    finally:
+        numba.set_num_threads(before)
+    assert totals[0] > 0.0 and len(set(totals)) == 1, totals

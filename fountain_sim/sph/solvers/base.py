@@ -21,8 +21,10 @@ class PressureSolver:
     SETTINGS: tuple[Setting, ...] = ()
     #: whether the solver needs the neighbour grid and summation density
     needs_neighbours = True
-    #: the fewest particles whose step this solver runs on more than one thread (``Simulation.step``).
-    #: Below it a step is faster on one: each parallel loop wakes numba's sleeping OpenMP workers
+    #: the fewest particles whose step this solver runs on more than one thread on numba's OpenMP layer
+    #: (``Simulation.step``; on TBB every step uses numba's thread count: 2 threads were faster than 1
+    #: from the smallest fountain, 1,840 particles, on). Below it a step is faster on one: each parallel
+    #: loop wakes numba's sleeping OpenMP workers
     #: (OMP_WAIT_POLICY=PASSIVE, fountain_sim/__init__.py), about 60 us a loop on these 2-core virtual
     #: machines, and a step runs 20 to 50 loops. Measured 2026-12-14 with ``fountain_bench throughput
     #: --scenes dam_break --sizes 8000,12000,16000,24000 --steps 100 --threads 1`` against ``--threads

@@ -66,6 +66,10 @@ MIN_DIVERGENCE_NEIGHBOURS = 20
 WALL_MIRROR = 2.0
 #: Jacobi relaxation (IISPH's omega)
 RELAXATION = 0.5
+#: blocks of particles whose residuals are summed apart, then in block order: the same sum at any thread
+#: count and on any threading layer (a prange reduction's order follows TBB's dynamic scheduling, so two
+#: identical runs could stop their solves after different iteration counts)
+RESIDUAL_BLOCKS = 256
 
 
 @njit(cache=True, parallel=True)
@@ -82,7 +86,7 @@ def dfsph_factors(n, fluid_sum, fluid_sq, wall_sum, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def dfsph_errors(vel, density, n, nbr, nbr_count, wnbr_count, fluid, wall_sum, rho0, dt, divergence, factor,
-                 ksum, weight, k_out):
+                 ksum, weight, k_out, partial):
     """One projected Jacobi update: the error e_i of particle i, its new total k_i = max(ksum_i + e_i / D_i, 0)
     and the change k_out_i = k_i - ksum_i to apply; returns the summed residual of this complementarity
     problem (|e_i| where particle i has pressure, max(e_i, 0) where it has none).
@@ -92,24 +96,32 @@ def dfsph_errors(vel, density, n, nbr, nbr_count, wnbr_count, fluid, wall_sum, r
     counted with ``weight`` (``_jacobi``). Clamping the
     total, not the change, lets an iteration take back pressure that a warm start or an earlier
     iteration put in too much, as IISPH clamps its pressure (Ihmsen et al. 2014). The walls are static,
-    so their part 2 sum_b V_b v_i.grad W_ib (mirrored, see the module docstring) is 2 v_i.wall_sum_i."""
+    so their part 2 sum_b V_b v_i.grad W_ib (mirrored, see the module docstring) is 2 v_i.wall_sum_i.
+    ``partial`` is scratch of RESIDUAL_BLOCKS values (the residual's per-block sums)."""
+    blocks = min(RESIDUAL_BLOCKS, max(n, 1))
+    size = (n + blocks - 1) // blocks
+    for b in prange(blocks):
+        part = 0.0
+        for i in range(b * size, min(n, (b + 1) * size)):
+            vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+            rate = WALL_MIRROR * (vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2])
+            for k in range(nbr_count[i]):
+                j = nbr[i, k]
+                rate += fluid[i, 0, k] * (vx - vel[j, 0]) + fluid[i, 1, k] * (vy - vel[j, 1]) + \
+                    fluid[i, 2, k] * (vz - vel[j, 2])
+            if divergence:
+                e = rate
+                if nbr_count[i] + wnbr_count[i] < MIN_DIVERGENCE_NEIGHBOURS:
+                    k_out[i] = -ksum[i]
+                    continue
+            else:
+                e = weight * (density[i] / rho0 - 1.0) + dt * rate
+            k_out[i] = max(ksum[i] + RELAXATION * e * factor[i], 0.0) - ksum[i]
+            part += abs(e) if ksum[i] > 0.0 else max(e, 0.0)
+        partial[b] = part
     total = 0.0
-    for i in prange(n):
-        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
-        rate = WALL_MIRROR * (vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2])
-        for k in range(nbr_count[i]):
-            j = nbr[i, k]
-            rate += fluid[i, 0, k] * (vx - vel[j, 0]) + fluid[i, 1, k] * (vy - vel[j, 1]) + \
-                fluid[i, 2, k] * (vz - vel[j, 2])
-        if divergence:
-            e = rate
-            if nbr_count[i] + wnbr_count[i] < MIN_DIVERGENCE_NEIGHBOURS:
-                k_out[i] = -ksum[i]
-                continue
-        else:
-            e = weight * (density[i] / rho0 - 1.0) + dt * rate
-        k_out[i] = max(ksum[i] + RELAXATION * e * factor[i], 0.0) - ksum[i]
-        total += abs(e) if ksum[i] > 0.0 else max(e, 0.0)
+    for b in range(blocks):
+        total += partial[b]
     return total
 
 
@@ -217,16 +229,17 @@ def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall
     unit = dt if divergence else 1.0
     weight = min(1.0, 2.0 * dt / dt_last) if dt_last > 0.0 else 1.0
     ksum[:n] = 0.0
+    partial = np.empty(RESIDUAL_BLOCKS)
     if warm_fraction > 0.0:
         dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum, weight,
-                     err)
+                     err, partial)
         _warm(warm, err, n, warm_fraction, k)
         dfsph_correct(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k, scale,
                       lift, vel)
     iterations, error = 0, 0.0
     while iterations < max_iterations:
         total = dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum,
-                             weight, k)
+                             weight, k, partial)
         error = total / n * unit
         if error <= tolerance and iterations >= MIN_ITERATIONS:
             break
