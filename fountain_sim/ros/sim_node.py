@@ -560,6 +560,11 @@ def main(argv: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down between rclpy.ok() and spin_once's wait set (RCLError
+        # "the given context is not valid", seen once in CI): a clean stop like any other
     finally:
         node.stop()
         executor.shutdown(timeout_sec=1.0)
