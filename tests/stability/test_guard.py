@@ -160,3 +160,18 @@ def test_the_simulation_steps_under_its_guard_and_reset_clears_a_pause(faulty):
     sim.reset()
     stats = sim.stats()
     assert not stats["paused"] and stats["paused_reason"] is None and stats["rollbacks"] == 0
+
+
+def test_the_guard_pins_instead_of_copying_and_refuses_a_step_that_skips_the_reorder():
+    """The guard's snapshot of a grid scene is the pool's buffer set the step started from (no copy);
+    a rollback switches back to it. A step that wrote the pool without reordering first would have
+    overwritten that set, so the guard raises instead of rolling back into a corrupted state."""
+    sim = make("dam_break", "wcsph", **{"fluid.spacing": 0.05})
+    sim.step()
+    start = sim.pool.current_set
+    sim.step()
+    assert sim.guard._before.pin == (sim.pool, start) and sim.guard._before.buffers == {}
+    assert sim.pool.current_set != start
+    sim.update_neighbours = lambda: None  # a step that forgets the grid stage
+    with pytest.raises(RuntimeError, match="did not reorder the pool"):
+        sim.step()
