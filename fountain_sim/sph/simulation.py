@@ -42,6 +42,12 @@ FORCE_FACTOR = 0.25
 #: threads took the same (0.83 / 0.85 ms at 32,768, 2.61 / 2.57 at 97,336).
 GRID_PARALLEL_MIN = 75000
 
+#: the fewest particles whose step runs on more than one thread on numba's TBB layer (on OpenMP: the
+#: solver's ``parallel_min_particles``). Measured 2026-12-14, 2 threads against 1 on TBB, ms per step:
+#: the 488-particle jet 0.106 / 0.072, the DFSPH tank at 125 particles 0.42 / 0.28, at 512 0.73 / 0.77,
+#: at 1,728 1.76 / 2.41; the WCSPH tank at 1,000 0.59 / 0.71.
+TBB_PARALLEL_MIN = 500
+
 _LAYER: list[str] = []
 
 
@@ -350,13 +356,13 @@ class Simulation:
     def step(self) -> float:
         """One time step, under the step guard (guard.py); returns dt [s], or 0.0 while paused.
 
-        It runs on numba's thread count (``numba.set_num_threads``), or, on numba's OpenMP layer
-        (``wakeups_are_slow``), on one thread while the pool holds fewer particles than the solver's
-        ``parallel_min_particles``: there waking the workers costs more than they save (a
-        1,840-particle DFSPH fountain: 2.3 ms per step on one thread, 4.9 on two)."""
+        It runs on numba's thread count (``numba.set_num_threads``), or on one thread while the pool
+        holds fewer particles than ``TBB_PARALLEL_MIN`` (on numba's OpenMP layer, ``wakeups_are_slow``:
+        than the solver's ``parallel_min_particles``): there waking the workers costs more than they
+        save (on OpenMP a 1,840-particle DFSPH fountain took 2.3 ms per step on one thread, 4.9 on two)."""
         t0 = time.perf_counter()
         self.stage_s = {}
-        few = self.pool.n < self.solver.parallel_min_particles and wakeups_are_slow()
+        few = self.pool.n < (self.solver.parallel_min_particles if wakeups_are_slow() else TBB_PARALLEL_MIN)
         with numba_threads(1 if few else None):
             dt = self.guard.step()
         if dt > 0.0:

@@ -178,11 +178,12 @@ def test_numba_runs_on_its_tbb_layer():
 
 
 @pytest.mark.parametrize("solver", ["wcsph", "dfsph"])
-def test_a_small_step_runs_on_one_thread_where_wakeups_are_slow(solver, monkeypatch):
-    """Where numba's workers are slow to wake (its OpenMP layer: forced here, this environment runs
-    TBB), a step below the solver's parallel_min_particles runs on one thread whatever numba's thread
-    count, so it gives the one-thread result bit for bit (more threads sum the density in another
-    order), and numba's thread count is restored."""
+@pytest.mark.parametrize("layer", ["tbb", "omp"])
+def test_a_small_step_runs_on_one_thread(solver, layer, monkeypatch):
+    """A step below its layer's limit (TBB_PARALLEL_MIN on TBB; on OpenMP, whose workers are slow to wake,
+    the solver's parallel_min_particles: that rule is forced here, this environment runs TBB) runs on one
+    thread whatever numba's thread count, so it gives the one-thread result bit for bit (more threads
+    sum the density in another order), and numba's thread count is restored."""
     import numba
 
     if numba.config.NUMBA_NUM_THREADS < 2:
@@ -190,16 +191,19 @@ def test_a_small_step_runs_on_one_thread_where_wakeups_are_slow(solver, monkeypa
     from fountain_sim.bench.peers import with_solver
     from fountain_sim.sph import simulation
 
-    monkeypatch.setattr(simulation, "wakeups_are_slow", lambda: True)
-
-    scene = with_solver(Scene.load("hydrostatic_tank"), solver)
+    if layer == "omp":
+        monkeypatch.setattr(simulation, "wakeups_are_slow", lambda: True)
+        scene = with_solver(Scene.load("hydrostatic_tank"), solver)
+    else:  # the 125-particle tank
+        scene = with_solver(Scene.load("hydrostatic_tank"), solver, {"fluid.spacing": 0.06})
     runs = []
     before = numba.get_num_threads()
     try:
         for threads in (1, 2):
             numba.set_num_threads(threads)
             sim = Simulation(scene)
-            assert sim.pool.n < sim.solver.parallel_min_particles
+            limit = sim.solver.parallel_min_particles if layer == "omp" else simulation.TBB_PARALLEL_MIN
+            assert sim.pool.n < limit
             for _ in range(30):
                 sim.step()
             assert numba.get_num_threads() == threads

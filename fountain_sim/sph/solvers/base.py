@@ -22,8 +22,8 @@ class PressureSolver:
     #: whether the solver needs the neighbour grid and summation density
     needs_neighbours = True
     #: the fewest particles whose step this solver runs on more than one thread on numba's OpenMP layer
-    #: (``Simulation.step``; on TBB every step uses numba's thread count: 2 threads were faster than 1
-    #: from the smallest fountain, 1,840 particles, on). Below it a step is faster on one: each parallel
+    #: (``Simulation.step``; on TBB 2 threads were faster than 1 from about 500 particles on, whatever the
+    #: solver: ``simulation.TBB_PARALLEL_MIN``). Below it a step is faster on one: each parallel
     #: loop wakes numba's sleeping OpenMP workers
     #: (OMP_WAIT_POLICY=PASSIVE, fountain_sim/__init__.py), about 60 us a loop on these 2-core virtual
     #: machines, and a step runs 20 to 50 loops. Measured 2026-12-14 with ``fountain_bench throughput
