@@ -196,15 +196,20 @@ def realtime_run(listener: Listener, count: int, solver: str | None, threads: in
             "holds": factor >= HOLD_FACTOR and hz >= HOLD_CLOUD_HZ}
 
 
-def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, cfl: float | None = None) -> dict:
+def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, cfl: float | None = None,
+               emit: bool = True) -> dict:
     """The engine alone (no node, no ROS) on the same fountain: after one lifetime, ``steps`` steps
-    timed in this process; ms per step, mean dt, the real-time factor it could reach and the stages."""
+    timed in this process; ms per step, mean dt, the real-time factor it could reach and the stages, and
+    at the end how many particles were emitted ones and how many had no fluid or wall neighbour.
+    ``emit=False``: the same basin water with the emitter at rate 0 (what the spray costs is the rest)."""
     import numba
 
     from fountain_sim.sph import Scene, Simulation
+    from fountain_sim.sph.state import EMITTED
 
     numba.set_num_threads(threads or numba.config.NUMBA_NUM_THREADS)
-    sim = Simulation(Scene.load(str(fountain_with(count, solver, cfl)[0])))
+    scene = Scene.load(str(fountain_with(count, solver, cfl)[0]))
+    sim = Simulation(scene if emit else scene.with_overrides({"emitter.rate": 0.0}))
     sim.advance(EMITTER_LIFETIME_S)
     stages: dict[str, float] = {}
     t0, s0 = time.perf_counter(), sim.time
@@ -213,8 +218,11 @@ def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, c
         for k, v in sim.stage_s.items():
             stages[k] = stages.get(k, 0.0) + v
     wall = time.perf_counter() - t0
-    return {"particles": sim.pool.n, "ms_per_step": 1e3 * wall / steps, "dt_ms": 1e3 * (sim.time - s0) / steps,
-            "factor": (sim.time - s0) / wall, "stages_ms": {k: 1e3 * v / steps for k, v in stages.items()}}
+    n, nl = sim.pool.n, sim.neighbours
+    return {"particles": n, "ms_per_step": 1e3 * wall / steps, "dt_ms": 1e3 * (sim.time - s0) / steps,
+            "factor": (sim.time - s0) / wall, "stages_ms": {k: 1e3 * v / steps for k, v in stages.items()},
+            "emitted": int((sim.pool.arrays["kind"][:n] == EMITTED).sum()),
+            "isolated": int(((nl.count[:n] == 0) & (nl.wall_count[:n] == 0)).sum())}
 
 
 def main(argv: list[str]) -> int:
@@ -231,19 +239,26 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--startup-runs", type=int, default=2, help="launches timed (the first warms the cache)")
     parser.add_argument("--engine", action="store_true", help="time the engine alone on each count instead "
                         "(no node, no bridge): ms per step, dt, the factor it could reach, per-stage ms")
+    parser.add_argument("--no-emitter", action="store_true", help="with --engine: the same basin water with the "
+                        "emitter at rate 0, so what the emitted water costs is the difference")
     parser.add_argument("--quick", action="store_true", help="one small count, a 2 s window, one start-up")
     parser.add_argument("--readme", action="store_true", help="write the results into README.md's speed section")
     args = parser.parse_args(argv)
     if args.quick:
         args.counts, args.window, args.startup_runs = [3000], 2.0, 1
     what = (args.solver or "its own solver") + (f", cfl {args.cfl:g}" if args.cfl is not None else "")
+    if args.no_emitter and not args.engine:
+        parser.error("--no-emitter needs --engine")
     if args.engine:
+        what += ", emitter off" if args.no_emitter else ""
         print(f"fountain_bench realtime --engine: fountain ({what}), engine alone, "
               f"{args.threads} threads; {load_line()}")
         for count in args.counts:
-            r = engine_run(count, args.solver, args.threads, steps=100 if args.quick else 500, cfl=args.cfl)
+            r = engine_run(count, args.solver, args.threads, steps=100 if args.quick else 500, cfl=args.cfl,
+                           emit=not args.no_emitter)
             stages = ", ".join(f"{k} {v:.3f}" for k, v in r["stages_ms"].items() if v >= 0.0005)
-            print(f"{count:>6}: {r['particles']} particles, {r['ms_per_step']:.3f} ms/step, dt {r['dt_ms']:.3f} ms, "
+            print(f"{count:>6}: {r['particles']} particles ({r['emitted']} emitted, {r['isolated']} without a "
+                  f"neighbour), {r['ms_per_step']:.3f} ms/step, dt {r['dt_ms']:.3f} ms, "
                   f"{r['factor']:.3f} x real time; stages ms: {stages}")
         print(f"after the runs: {load_line()}")
         return 0

@@ -65,11 +65,22 @@ def test_realtime_engine_times_the_engine_alone():
     # scene's dt_max of 2 ms only if --cfl scaled dt_max too
     text = bench("realtime", "--engine", "--quick", "--solver", "dfsph", "--threads", "1", "--cfl", "0.8",
                  timeout=400.0)
-    found = re.search(rf"^\s+3000: {NUMBER} particles, {NUMBER} ms/step, dt ({NUMBER}) ms, {NUMBER} x real time; "
-                      rf"stages ms: .*pressure {NUMBER}", text, re.M)
+    found = re.search(rf"^\s+3000: ({NUMBER}) particles \(({NUMBER}) emitted, ({NUMBER}) without a neighbour\), "
+                      rf"{NUMBER} ms/step, dt ({NUMBER}) ms, {NUMBER} x real time; stages ms: .*pressure {NUMBER}",
+                      text, re.M)
     assert found, text
-    assert 2.2 < float(found.group(1)) < 3.2, text
+    alive, emitted, isolated, dt = (float(found.group(k)) for k in (1, 2, 3, 4))
+    assert 2.2 < dt < 3.2, text
+    assert 0 < emitted < alive and isolated <= emitted, text
     assert "fountain (dfsph, cfl 0.8), engine alone" in text, text
+
+
+def test_realtime_engine_without_the_emitter_keeps_the_basin_water():
+    text = bench("realtime", "--engine", "--quick", "--no-emitter", "--solver", "dfsph", "--threads", "1",
+                 timeout=400.0)
+    found = re.search(rf"^\s+3000: ({NUMBER}) particles \(0 emitted, 0 without a neighbour\)", text, re.M)
+    assert found and float(found.group(1)) > 0, text
+    assert "fountain (dfsph, emitter off), engine alone" in text, text
 
 
 def test_realtime_fountain_scene_follows_the_count_and_cfl():
