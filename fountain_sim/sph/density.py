@@ -67,6 +67,7 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
     width = nbr.shape[1]
     wwidth = wnbr.shape[1]
     h2 = h * h
+    margin = 1e-9 * h
     plane = dims[0] * dims[1]
     for i in range(first, last):
         c = cell[i]
@@ -112,7 +113,12 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                             nbr_count[j] = kj + 1
                 if has_walls:
                     s, e = row_span(bspan, dims, cx, y, z, reach)
+                    # a row's walls are in ascending x (boundary.py): past xi + the reach left in x, none is
+                    # a neighbour (the margin keeps rounding from ending the row one candidate early)
+                    x_end = xi + math.sqrt(h2 - gy * gy - gz * gz) + margin
                     for j in range(s, e):
+                        if bpos[j, 0] >= x_end:
+                            break
                         d0 = xi - bpos[j, 0]
                         d1 = yi - bpos[j, 1]
                         d2 = zi - bpos[j, 2]
