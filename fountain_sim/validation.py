@@ -190,12 +190,20 @@ def _sound_speed(d: dict) -> float:
     return math.sqrt(7.0 * d["fluid"].get("stiffness", 50000.0) / d["fluid"].get("rest_density", 1000.0))
 
 
+def set_cfl(data: dict, cfl: float) -> None:
+    """In a scene mapping, set ``time.cfl`` to ``cfl`` and scale ``time.dt_max`` by cfl / 0.4 (0.4 the
+    default factor), so that the factor sets the step of a solver without a sound speed (DFSPH,
+    ballistic) too: the time-step knob of the accuracy sweep and ``fountain_bench realtime --cfl``."""
+    time_section = data.setdefault("time", {})
+    time_section["cfl"] = float(cfl)
+    time_section["dt_max"] = time_section.get("dt_max", DT_MAX) * float(cfl) / CFL
+
+
 def scene_for(case: str, config: RunConfig | None = None) -> Scene:
     """The case's scene with the config's overrides, validated like any scene.
 
     spacing, kernel: ``fluid.spacing``, ``fluid.kernel``. stiffness: ``fluid.stiffness`` (WCSPH).
-    cfl: ``time.cfl``, and the scene's ``time.dt_max`` scaled by cfl / 0.4 (0.4 the default factor),
-    so that the factor sets the step of a solver without a sound speed (DFSPH, ballistic) too.
+    cfl: ``set_cfl`` (``time.cfl``, and ``time.dt_max`` scaled with it).
     solver 'dfsph' drops the WCSPH-only settings and replaces artificial viscosity (keyed to a sound
     speed DFSPH does not have) by the Laplacian viscosity it amounts to,
     nu = alpha c h / 10 with h = support / 2 (the continuum viscosity of Monaghan's term in 3D; Monaghan 2005,
@@ -220,10 +228,8 @@ def scene_for(case: str, config: RunConfig | None = None) -> Scene:
     elif c.solver != "none":
         raise ValueError("case 'jet' is ballistic: solver must be 'none'")
     spacing = fluid.get("spacing", 0.02)
-    time_section = d.setdefault("time", {})
     if c.cfl is not None:
-        time_section["cfl"] = float(c.cfl)
-        time_section["dt_max"] = time_section.get("dt_max", DT_MAX) * float(c.cfl) / CFL
+        set_cfl(d, c.cfl)
     if case in ("hydrostatic", "dam_break"):
         # pool just big enough: the per-particle neighbour lists are allocated for the whole pool
         lo, hi = np.array(d["fluid_blocks"][0]["min"]), np.array(d["fluid_blocks"][0]["max"])

@@ -39,18 +39,17 @@ HOLD_CLOUD_HZ = 29.0
 def fountain_with(count: int, solver: str | None = None, cfl: float | None = None) -> tuple[Path, int]:
     """A fountain scene file whose basin water plus steady spray is about ``count`` particles (run by
     ``solver`` with its default settings, else the scene's own); ``cfl`` sets ``time.cfl`` and scales
-    ``time.dt_max`` with it, as the accuracy sweep does (``validation.scene_for``). Returns (path,
+    ``time.dt_max`` with it, as the accuracy sweep does (``validation.set_cfl``). Returns (path,
     particles at start)."""
     from fountain_sim.sph import Scene, Simulation
-    from fountain_sim.validation import CFL
+    from fountain_sim.validation import set_cfl
 
     base = Scene.load("fountain")
     if solver and solver != base.solver:
         base = with_solver(base, solver)
     data = base.to_dict()
     if cfl is not None:
-        data["time"]["dt_max"] = data["time"]["dt_max"] * cfl / CFL
-        data["time"]["cfl"] = cfl
+        set_cfl(data, cfl)
     emitted = int(data["emitter"].get("rate", 300.0) * data["particles"]["lifetime"])
     depth0 = data["fluid_blocks"][0]["depth"]
     per_metre = Simulation(base).initial_count / depth0

@@ -99,9 +99,9 @@ class ParticleState:
         self.arrays: dict[str, np.ndarray] = {}
         #: name -> one array per buffer set; ``arrays[name]`` is ``_ring[name][_current]``
         self._ring: dict[str, list[np.ndarray]] = {}
-        self._sets = 3
         self._current = 0
-        self._pins = [0] * self._sets
+        #: pins per buffer set (one entry per set)
+        self._pins = [0, 0, 0]
         for name, (shape, dtype) in self.BASE_FIELDS.items():
             self.add_field(name, shape, dtype)
         self._move_src = np.zeros(self.capacity, dtype=np.int64)
@@ -113,7 +113,7 @@ class ParticleState:
         """Register a per-particle array (reordered, retired and snapshotted with the rest)."""
         if name not in self._spec:
             self._spec[name] = (tuple(shape), dtype)
-            self._ring[name] = [np.zeros((self.capacity,) + tuple(shape), dtype=dtype) for _ in range(self._sets)]
+            self._ring[name] = [np.zeros((self.capacity,) + tuple(shape), dtype=dtype) for _ in self._pins]
             self.arrays[name] = self._ring[name][self._current]
         return self.arrays[name]
 
@@ -183,14 +183,13 @@ class ParticleState:
 
     def _free_set(self) -> int:
         """A set neither current nor pinned; a new one if all are taken (more pins than the guard's two)."""
-        for k in range(self._sets):
-            if k != self._current and self._pins[k] == 0:
+        for k, pins in enumerate(self._pins):
+            if k != self._current and pins == 0:
                 return k
         for ring in self._ring.values():
             ring.append(np.zeros_like(ring[0]))
         self._pins.append(0)
-        self._sets += 1
-        return self._sets - 1
+        return len(self._pins) - 1
 
     def remove_rows(self, rows_desc: np.ndarray) -> None:
         """Retire the given rows (strictly descending); their ids join the free list."""
