@@ -147,8 +147,7 @@ class BoundaryParticles:
         n = positions.shape[0]
         self.grid = UniformGrid(lo, hi, support / reach, max(n, 1), reach)
         pos = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
-        if n:  # by x first, then (stable) by cell: a row's span is in ascending x (density.py stops early)
-            pos = pos[np.argsort(pos[:, 0], kind="stable")]
+        if n:  # by cell, within a cell by x: a row's span is in ascending x (density.py tests a window of it)
             pos = pos[self.grid.sort(pos, n)]
         self.position = np.ascontiguousarray(pos)
         self.n = n

@@ -23,6 +23,9 @@ from numba import njit, prange
 from .grid import first_at_or_after, row_span, slab_gap
 from .kernels import FASTMATH, kernel_w
 
+#: candidates a row is tested in at once (the buffer of _slab_pairs; a longer row takes several)
+ROW_CHUNK = 64
+
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
@@ -62,13 +65,22 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
                 nbr, nbr_count, wnbr, wnbr_count, out, first, last):
-    """The pairs of particles first..last-1 (one slab) with their forward fluid and all wall candidates."""
+    """The pairs of particles first..last-1 (one slab) with their forward fluid and all wall candidates.
+
+    A row's fluid and walls are in ascending x (grid.py, boundary.py), so only the candidates within
+    the reach left in x, sqrt(h^2 - gy^2 - gz^2), are tested. Each row is walked in two loops: the
+    first tests distances and keeps the neighbours in a small buffer without a branch on the test
+    (``found += r2 < h2``), the second evaluates the kernel and writes the lists for the neighbours
+    only. One loop that branched on each test mispredicted a third of them: the peer dam break's pass
+    took 17.1 ms in one loop against 13.0 in two at one thread (docs/speed.md, fifth session)."""
     has_walls = bpos.shape[0] > 0
     width = nbr.shape[1]
     wwidth = wnbr.shape[1]
     h2 = h * h
     margin = 1e-9 * h
     plane = dims[0] * dims[1]
+    found = np.empty(ROW_CHUNK, dtype=np.int64)
+    found_r2 = np.empty(ROW_CHUNK)
     for i in range(first, last):
         c = cell[i]
         cx = c % dims[0]
@@ -91,17 +103,34 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                 gy = slab_gap(yi, y, lo[1], cell_size, dims[1])
                 if gy * gy + gz * gz >= h2:
                     continue  # the whole row is out of reach
+                # the x window of the row (the margin keeps rounding from cutting a neighbour off)
+                rx = math.sqrt(h2 - gy * gy - gz * gz) + margin
+                x_start = xi - rx
+                x_end = xi + rx
                 if dz > 0 or (dz == 0 and dy >= 0):  # a forward row: fluid pairs (i, j > i)
                     s, e = row_span(span, dims, cx, y, z, reach)
                     if dz == 0 and dy == 0:
                         s = i + 1
-                    for j in range(s, e):
-                        d0 = xi - pos[j, 0]
-                        d1 = yi - pos[j, 1]
-                        d2 = zi - pos[j, 2]
-                        r2 = d0 * d0 + d1 * d1 + d2 * d2
-                        if r2 < h2:
-                            w = kernel_w(math.sqrt(r2), h, kind)
+                    while s < e and pos[s, 0] <= x_start:
+                        s += 1
+                    while s < e:  # in chunks of at most ROW_CHUNK candidates
+                        stop = min(e, s + ROW_CHUNK)
+                        m = 0
+                        for j in range(s, stop):
+                            if pos[j, 0] >= x_end:
+                                stop = e = j
+                                break
+                            d0 = xi - pos[j, 0]
+                            d1 = yi - pos[j, 1]
+                            d2 = zi - pos[j, 2]
+                            r2 = d0 * d0 + d1 * d1 + d2 * d2
+                            found[m] = j
+                            found_r2[m] = r2
+                            m += 1 if r2 < h2 else 0
+                        s = stop
+                        for q in range(m):
+                            j = found[q]
+                            w = kernel_w(math.sqrt(found_r2[q]), h, kind)
                             rho += mass[j] * w
                             out[j] += mi * w
                             if k < width:
@@ -113,18 +142,26 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                             nbr_count[j] = kj + 1
                 if has_walls:
                     s, e = row_span(bspan, dims, cx, y, z, reach)
-                    # a row's walls are in ascending x (boundary.py): past xi + the reach left in x, none is
-                    # a neighbour (the margin keeps rounding from ending the row one candidate early)
-                    x_end = xi + math.sqrt(h2 - gy * gy - gz * gz) + margin
-                    for j in range(s, e):
-                        if bpos[j, 0] >= x_end:
-                            break
-                        d0 = xi - bpos[j, 0]
-                        d1 = yi - bpos[j, 1]
-                        d2 = zi - bpos[j, 2]
-                        r2 = d0 * d0 + d1 * d1 + d2 * d2
-                        if r2 < h2:
-                            rho += bpsi[j] * kernel_w(math.sqrt(r2), h, kind)
+                    while s < e and bpos[s, 0] <= x_start:
+                        s += 1
+                    while s < e:
+                        stop = min(e, s + ROW_CHUNK)
+                        m = 0
+                        for j in range(s, stop):
+                            if bpos[j, 0] >= x_end:
+                                stop = e = j
+                                break
+                            d0 = xi - bpos[j, 0]
+                            d1 = yi - bpos[j, 1]
+                            d2 = zi - bpos[j, 2]
+                            r2 = d0 * d0 + d1 * d1 + d2 * d2
+                            found[m] = j
+                            found_r2[m] = r2
+                            m += 1 if r2 < h2 else 0
+                        s = stop
+                        for q in range(m):
+                            j = found[q]
+                            rho += bpsi[j] * kernel_w(math.sqrt(found_r2[q]), h, kind)
                             if kw < wwidth:
                                 wnbr[i, kw] = j
                             kw += 1

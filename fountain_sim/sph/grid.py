@@ -1,9 +1,10 @@
 """Uniform-grid neighbour search (Ihmsen et al. 2014, sec. 4.1; Green 2010 "Particle Simulation using CUDA").
 
 Cells are one support radius wide divided by ``reach`` (1 or 2), so every neighbour of a particle
-lies within ``reach`` cells of its own on each axis. Particles are sorted by cell (stable), and the
-caller reorders its particle arrays into that order, so a neighbour loop streams through memory: the
-cells of one (y, z) row are contiguous and are read as one span. With half-width cells (reach 2) and
+lies within ``reach`` cells of its own on each axis. Particles are sorted by cell, and by x within a
+cell, and the caller reorders its particle arrays into that order, so a neighbour loop streams through
+memory: the cells of one (y, z) row are contiguous and are read as one span in ascending x (the density
+pass tests only the x window within reach). With half-width cells (reach 2) and
 rows skipped when their slab lies farther than the support, a particle examines about 45 % fewer
 candidates than with the 27 full cells.
 
@@ -124,6 +125,21 @@ def _sort_occupied(cell, n, span, occupied, m_prev, starts, window, order, sorte
     return m
 
 
+@njit(cache=True, parallel=True)
+def _order_cells_by_x(pos, m, starts, order):
+    """Within each of the m occupied cells, put ``order`` in ascending x of its points (insertion sort,
+    stable: the caller keeps last step's order, so a cell is nearly in order already)."""
+    for k in prange(m):
+        for a in range(starts[k] + 1, starts[k + 1]):
+            o = order[a]
+            x = pos[o, 0]
+            b = a - 1
+            while b >= starts[k] and pos[order[b], 0] > x:
+                order[b + 1] = order[b]
+                b -= 1
+            order[b + 1] = o
+
+
 def choose_reach(lo, hi, support: float, particles: int) -> int:
     """2 (half-width cells: fewer candidates) when that grid has at most 8 cells per particle, else 1.
 
@@ -182,9 +198,11 @@ class UniformGrid:
             self.cell = np.zeros(capacity, dtype=np.int64)
 
     def sort(self, pos: np.ndarray, n: int) -> np.ndarray:
-        """Bin the first ``n`` points and return ``order[:n]`` (sorted slot -> original index)."""
+        """Bin the first ``n`` points and return ``order[:n]`` (sorted slot -> original index): by cell,
+        and within a cell by x, so the span of a row of cells is in ascending x."""
         self.reserve(n)
         _assign_cells(pos, n, self.lo, self.inv_cell, self.dims, self.pad, self._unsorted_cell)
         self.occupied_count = _sort_occupied(self._unsorted_cell, n, self.span, self._occupied, self.occupied_count,
                                              self._starts, self.pad, self.order, self.cell)
+        _order_cells_by_x(pos, self.occupied_count, self._starts, self.order)
         return self.order[:n]

@@ -57,17 +57,27 @@ def test_points_on_cell_faces_domain_edges_and_outside(reach, layers):
     assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r, reach, layers and reach)[0] == brute_force(pts, r)
 
 
-def test_counting_sort_is_stable_and_cells_are_contiguous():
+def test_the_sort_is_by_cell_then_by_x_stable_and_cells_are_contiguous():
     rng = np.random.default_rng(2)
     pts = rng.uniform(0.0, 1.0, (2000, 3))
+    pts[::7, 0] = np.round(pts[::7, 0], 1) + 0.05  # equal x within many cells: ties keep the input order
     _, grid, order = grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.1)
     cells = grid.cell[: len(pts)]
     assert np.all(np.diff(cells) >= 0)
-    for c in np.unique(cells)[:50]:
+    ties = 0
+    for c in np.unique(cells):
         members = order[cells == c]
-        assert np.all(np.diff(members) > 0), "particles of one cell keep their input order"
+        x = pts[members, 0]
+        assert np.all(np.diff(x) >= 0), "a cell's particles are in ascending x"
+        tied = np.diff(x) == 0
+        ties += int(tied.sum())
+        assert np.all(np.diff(members)[tied] > 0), "particles of equal x keep their input order"
         begin, end = grid.span[c]
         assert end - begin == members.size and np.all(cells[begin:end] == c)
+    assert ties > 0
+    row = cells // grid.dims[0]
+    for r in np.unique(row)[:50]:  # and so a row's span of cells is in ascending x
+        assert np.all(np.diff(pts[order[row == r], 0]) >= 0)
 
 
 def test_degenerate_grid_one_cell():
