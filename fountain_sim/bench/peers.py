@@ -314,16 +314,22 @@ def _worker(scene_path: str, result_path: str) -> int:
 
 
 # ------------------------------------------------------------------------------------------ output
-def load_line() -> str:
-    """The load average, and numba's threading layer (ours; SPlisHSPlasH runs OpenMP)."""
+def load_line(when: str = "") -> str:
+    """The load average (``when``: e.g. " at the end"), and numba's threading layer (ours; SPlisHSPlasH
+    runs OpenMP)."""
     import numba
 
     from fountain_sim.sph.simulation import wakeups_are_slow
 
     wakeups_are_slow()  # starts the layer if no parallel loop ran yet
     one, five, _ = os.getloadavg()
-    return (f"load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cores, "
-            f"numba layer {numba.threading_layer()}")
+    return (f"load average{when} {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cores, "
+            f"numba threading layer {numba.threading_layer()}")
+
+
+def threads_text(count: int) -> str:
+    """``1 thread``, ``2 threads``."""
+    return f"{count} thread" + ("" if count == 1 else "s")
 
 
 TABLE_HEAD = ["| run | particles | wall s/sim s | ms/step | mean dt ms | particle-steps/s | iterations | "
@@ -391,7 +397,7 @@ def main(argv: list[str]) -> int:
 
     our_cfl = f", our DFSPH at cfl {args.cfl:g}" if args.cfl is not None else ""
     print(f"fountain_bench peers: {CASE}{' (quick: 10^3 block)' if args.quick else ''}, {seconds:g} s simulated, "
-          f"{args.threads} threads{our_cfl}; {load_line()}")
+          f"{threads_text(args.threads)}{our_cfl}; {load_line()}")
     if not have_peer and not args.no_peer:
         print("SPlisHSPlasH: not installed (launch_scripts/install_peers, or pass --install); our side only")
     print("\n".join(TABLE_HEAD), flush=True)
@@ -436,7 +442,7 @@ def main(argv: list[str]) -> int:
         cmd = ("fountain_bench peers " + " ".join(argv)).strip()
         cfl = f"-cfl{args.cfl:g}" if args.cfl is not None else ""
         update_readme(f"peers-t{args.threads}{cfl}", [f"**Against SPlisHSPlasH 2.19** (`{cmd}`; its dam break at radius 0.015 m, "
-                                f"{seconds:g} s simulated, {args.threads} threads{our_cfl}; {load_line()} at the end; "
+                                f"{seconds:g} s simulated, {threads_text(args.threads)}{our_cfl}; {load_line(' at the end')}; "
                                 "the load column is the 1-minute load average as each run started):", ""]
                       + TABLE_HEAD + [table_row(r) for r in rows] + [""] + [f"- {n}" for n in notes])
     return 0

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import yaml
 
-from fountain_sim.bench.peers import ROOT, load_line, update_readme, with_solver
+from fountain_sim.bench.peers import ROOT, load_line, threads_text, update_readme, with_solver
 from fountain_sim.ros.domain import take_domain_id
 
 WORK = ROOT / "build" / "realtime"
@@ -251,7 +251,7 @@ def main(argv: list[str]) -> int:
     if args.engine:
         what += ", emitter off" if args.no_emitter else ""
         print(f"fountain_bench realtime --engine: fountain ({what}), engine alone, "
-              f"{args.threads} threads; {load_line()}")
+              f"{threads_text(args.threads)}; {load_line()}")
         for count in args.counts:
             r = engine_run(count, args.solver, args.threads, steps=100 if args.quick else 500, cfl=args.cfl,
                            emit=not args.no_emitter)
@@ -266,7 +266,7 @@ def main(argv: list[str]) -> int:
     WORK.mkdir(parents=True, exist_ok=True)
     bridge = not args.no_bridge
     print(f"fountain_bench realtime: fountain ({what}), 30 Hz clouds, bridge {'on (recording to .rrd)' if bridge else 'off'}, "
-          f"{args.threads} threads, ROS_DOMAIN_ID {domain}; {load_line()}")
+          f"{threads_text(args.threads)}, ROS_DOMAIN_ID {domain}; {load_line()}")
     listener = Listener()
     try:
         starts = [startup(listener, args.threads) for _ in range(args.startup_runs)]
@@ -295,8 +295,8 @@ def main(argv: list[str]) -> int:
     if args.readme:
         cmd = ("fountain_bench realtime " + " ".join(argv)).strip()
         lines = [f"**Real time and start-up** (`{cmd}`; fountain, {what}, node + "
-                 f"{'bridge' if bridge else 'no bridge'}, {args.threads} "
-                 f"threads; {load_line()} at the end):", "",
+                 f"{'bridge' if bridge else 'no bridge'}, {threads_text(args.threads)}; "
+                 f"{load_line(' at the end')}):", "",
                  "| particles alive | sim s / wall s | clouds Hz | holds |", "|---|---|---|---|"]
         lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {'yes' if r['holds'] else 'no'} |"
                   for r in rows]

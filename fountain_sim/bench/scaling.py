@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from fountain_sim.bench.peers import ROOT, case_scene, load_line, update_readme
+from fountain_sim.bench.peers import ROOT, case_scene, load_line, threads_text, update_readme
 
 DEFAULT_SIZES = (10_000, 20_000, 50_000, 100_000, 200_000)
 
@@ -132,7 +132,7 @@ def main(argv: list[str]) -> int:
     if args.quick:
         args.sizes, args.steps, args.warmup, args.memory_seconds = [1000, 3000], 3, 1, 0.25
     warm_s = 0.1 if args.quick else 1.0
-    print(f"fountain_bench scaling: {args.solver}, peer dam break rescaled, {args.threads} threads; {load_line()}")
+    print(f"fountain_bench scaling: {args.solver}, peer dam break rescaled, {threads_text(args.threads)}; {load_line()}")
     head = (f"{'fluid':>8} {'boundary':>8} {'ms/step':>8} {'min ms':>8} {'us/particle':>11} {'iters':>5} "
             f"{'peak MiB':>8}  stages ms (median)")
     print(head)
@@ -163,7 +163,7 @@ def main(argv: list[str]) -> int:
     print(f"after the runs: {load_line()}")
     if args.readme:
         cmd = ("fountain_bench scaling " + " ".join(argv)).strip()
-        lines = [f"**Growth and memory** (`{cmd}`; {args.solver}, {args.threads} threads; {load_line()} at the end):", "",
+        lines = [f"**Growth and memory** (`{cmd}`; {args.solver}, {threads_text(args.threads)}; {load_line(' at the end')}):", "",
                  "| fluid particles | boundary particles | ms/step (median) | fastest step ms | µs/particle-step | "
                  "peak RSS MiB |", "|---|---|---|---|---|---|"]
         lines += [f"| {r['fluid']} | {r['boundary']} | {r['ms_per_step']:.1f} | {r['ms_min']:.1f} | "
