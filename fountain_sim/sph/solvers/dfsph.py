@@ -39,8 +39,10 @@ The stopping error is that problem's residual: |e_i| where particle i has pressu
 it has none.
 
 Warm start (2017 sec. 4.4): the divergence solve starts from half of last step's k, the
-constant-density one from 0.6 of it (on particles that are compressing now, as SPlisHSPlasH's warm
-start). The constant-density one was off while it made the tank at rest churn (before issue 6's
+constant-density one from 0.6 of it, on every particle. SPlisHSPlasH applies it only where a particle
+is compressing now, which costs an error pass per solve to find out; here the projected iterations take
+back what a particle does not need, and the peer dam break took the same iterations (5.2 + 2.1) at the
+same compression (0.047 %) without that pass, 5 % faster (docs/speed.md). The constant-density one was off while it made the tank at rest churn (before issue 6's
 damping sound speed); with the adjoint error it adds less energy to the frictionless tank than a cold
 start (+0.54 against +0.78 J in the first second) and cut the peer dam break's iterations from 11.8 to
 7.7 per step at the same compression. 0.6 instead of 0.5 cuts them from 6.6 to 5.3 at the same
@@ -203,19 +205,20 @@ def _finish(vel, vstar, n, dt, acc, ksum, density, rho0, kappa, pressure):
 
 
 @njit(cache=True, parallel=True)
-def _warm(previous, change, n, fraction, out):
-    """out_i = fraction * previous_i where particle i is compressed now (change_i > 0), else 0."""
+def _warm(previous, n, fraction, out):
+    """out_i = fraction * previous_i."""
     for i in prange(n):
-        out[i] = fraction * previous[i] if change[i] > 0.0 else 0.0
+        out[i] = fraction * previous[i]
 
 
 @njit(cache=True)
 def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, density, rho0, dt,
-            dt_last, divergence, factor, warm, warm_fraction, tolerance, max_iterations, vel, ksum, k, err):
+            dt_last, divergence, factor, warm, warm_fraction, tolerance, max_iterations, vel, ksum, k):
     """Jacobi iterations on ``vel`` until the mean error (x dt for divergence) <= tolerance, at least
     MIN_ITERATIONS; returns (iterations, mean error) and leaves the accumulated k in ``ksum``. One
     compiled loop: no interpreter work between sweeps. ``warm_fraction`` > 0 first applies that
-    fraction of ``warm`` on particles compressed now (SPlisHSPlasH's warmstartPressureSolve).
+    fraction of ``warm`` (SPlisHSPlasH's warmstartPressureSolve, on every particle: see the module
+    docstring).
 
     The constant-density solve counts the compression already there with weight min(1, 2 dt / dt_last):
     the velocity it takes is about compression x h / dt, so a step much shorter than the last one
@@ -231,9 +234,7 @@ def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall
     ksum[:n] = 0.0
     partial = np.empty(RESIDUAL_BLOCKS)
     if warm_fraction > 0.0:
-        dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum, weight,
-                     err, partial)
-        _warm(warm, err, n, warm_fraction, k)
+        _warm(warm, n, warm_fraction, k)
         dfsph_correct(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k, scale,
                       lift, vel)
     iterations, error = 0, 0.0
@@ -299,7 +300,6 @@ class DFSPH(PressureSolver):
             self.k = np.zeros(pool.capacity)
             self.ksum = np.zeros(pool.capacity)
             self.vstar = np.zeros((pool.capacity, 3))
-            self.vstar_err = np.zeros(pool.capacity)
 
     def _solve(self, vel, dt: float, divergence: bool, warm: np.ndarray, tolerance: float) -> tuple[int, float]:
         """Jacobi iterations on ``vel`` (see ``_jacobi``) over this step's ``PairCache``."""
@@ -309,8 +309,7 @@ class DFSPH(PressureSolver):
         iterations, error = _jacobi(
             sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
             c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence, self.factor,
-            warm, fraction if on else 0.0, tolerance, v["dfsph.max_iterations"], vel, self.ksum, self.k,
-            self.vstar_err)
+            warm, fraction if on else 0.0, tolerance, v["dfsph.max_iterations"], vel, self.ksum, self.k)
         sim.count("divergence" if divergence else "pressure", iterations)  # stats()['calls']: iterations so far
         return iterations, error
 
