@@ -125,11 +125,23 @@ def _sort_occupied(cell, n, span, occupied, m_prev, starts, window, order, sorte
     return m
 
 
+#: cells with more points than this are ordered by a merge sort, not an insertion sort (a clump of
+#: coincident particles, or many binned into a border cell, must not cost O(k^2))
+INSERTION_SORT_MAX = 32
+
+
 @njit(cache=True, parallel=True)
 def _order_cells_by_x(pos, m, starts, order):
-    """Within each of the m occupied cells, put ``order`` in ascending x of its points (insertion sort,
-    stable: the caller keeps last step's order, so a cell is nearly in order already)."""
+    """Within each of the m occupied cells, put ``order`` in ascending x of its points, stably (an
+    insertion sort: the caller keeps last step's order, so a cell is nearly in order already)."""
     for k in prange(m):
+        if starts[k + 1] - starts[k] > INSERTION_SORT_MAX:
+            members = order[starts[k]:starts[k + 1]].copy()
+            xs = np.empty(members.size)
+            for a in range(members.size):
+                xs[a] = pos[members[a], 0]
+            order[starts[k]:starts[k + 1]] = members[np.argsort(xs, kind="mergesort")]
+            continue
         for a in range(starts[k] + 1, starts[k + 1]):
             o = order[a]
             x = pos[o, 0]

@@ -4,7 +4,7 @@ import pytest
 
 from fountain_sim.sph.boundary import BoundaryParticles
 from fountain_sim.sph.density import NeighbourLists
-from fountain_sim.sph.grid import UniformGrid
+from fountain_sim.sph.grid import INSERTION_SORT_MAX, UniformGrid
 
 
 def brute_force(points, radius):
@@ -78,6 +78,20 @@ def test_the_sort_is_by_cell_then_by_x_stable_and_cells_are_contiguous():
     row = cells // grid.dims[0]
     for r in np.unique(row)[:50]:  # and so a row's span of cells is in ascending x
         assert np.all(np.diff(pts[order[row == r], 0]) >= 0)
+
+
+def test_a_crowded_cell_is_ordered_by_x_too():
+    """More points in a cell than an insertion sort should take (grid.INSERTION_SORT_MAX): a clump,
+    in descending x with ties, comes out in ascending x with the ties in input order."""
+    n = 20 * INSERTION_SORT_MAX
+    x = np.repeat(np.linspace(0.59, 0.51, n // 4), 4)  # descending, four points per x
+    pts = np.column_stack([x, np.full(n, 0.55), np.full(n, 0.55)])
+    grid = UniformGrid([0, 0, 0], [1, 1, 1], 0.1, n)
+    order = grid.sort(pts, n)
+    assert np.unique(grid.cell[:n]).size == 1
+    assert np.all(np.diff(pts[order, 0]) >= 0)
+    tied = np.diff(pts[order, 0]) == 0
+    assert tied.sum() == n - n // 4 and np.all(np.diff(order)[tied] > 0)
 
 
 def test_degenerate_grid_one_cell():
