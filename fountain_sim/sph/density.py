@@ -63,6 +63,27 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
+def _row_hits(p, s, e, xi, yi, zi, x_end, h2, found, found_r2):
+    """Test the candidates p[s:e] of a row (ascending x) before x_end, at most ROW_CHUNK of them, without
+    a branch on the test: the first ``hits`` slots of found / found_r2 get the index and squared
+    distance of those within the support. Returns (hits, next, end): the row goes on at next while
+    next < end (end is cut to the first candidate past x_end)."""
+    stop = min(e, s + ROW_CHUNK)
+    m = 0
+    for j in range(s, stop):
+        if p[j, 0] >= x_end:
+            return m, j, j
+        d0 = xi - p[j, 0]
+        d1 = yi - p[j, 1]
+        d2 = zi - p[j, 2]
+        r2 = d0 * d0 + d1 * d1 + d2 * d2
+        found[m] = j
+        found_r2[m] = r2
+        m += 1 if r2 < h2 else 0
+    return m, stop, e
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
                 nbr, nbr_count, wnbr, wnbr_count, out, first, last):
     """The pairs of particles first..last-1 (one slab) with their forward fluid and all wall candidates.
@@ -113,21 +134,8 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                         s = i + 1
                     while s < e and pos[s, 0] <= x_start:
                         s += 1
-                    while s < e:  # in chunks of at most ROW_CHUNK candidates
-                        stop = min(e, s + ROW_CHUNK)
-                        m = 0
-                        for j in range(s, stop):
-                            if pos[j, 0] >= x_end:
-                                stop = e = j
-                                break
-                            d0 = xi - pos[j, 0]
-                            d1 = yi - pos[j, 1]
-                            d2 = zi - pos[j, 2]
-                            r2 = d0 * d0 + d1 * d1 + d2 * d2
-                            found[m] = j
-                            found_r2[m] = r2
-                            m += 1 if r2 < h2 else 0
-                        s = stop
+                    while s < e:
+                        m, s, e = _row_hits(pos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
                         for q in range(m):
                             j = found[q]
                             w = kernel_w(math.sqrt(found_r2[q]), h, kind)
@@ -145,20 +153,7 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                     while s < e and bpos[s, 0] <= x_start:
                         s += 1
                     while s < e:
-                        stop = min(e, s + ROW_CHUNK)
-                        m = 0
-                        for j in range(s, stop):
-                            if bpos[j, 0] >= x_end:
-                                stop = e = j
-                                break
-                            d0 = xi - bpos[j, 0]
-                            d1 = yi - bpos[j, 1]
-                            d2 = zi - bpos[j, 2]
-                            r2 = d0 * d0 + d1 * d1 + d2 * d2
-                            found[m] = j
-                            found_r2[m] = r2
-                            m += 1 if r2 < h2 else 0
-                        s = stop
+                        m, s, e = _row_hits(bpos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
                         for q in range(m):
                             j = found[q]
                             rho += bpsi[j] * kernel_w(math.sqrt(found_r2[q]), h, kind)

@@ -42,10 +42,11 @@ Warm start (2017 sec. 4.4): the divergence solve starts from half of last step's
 constant-density one from 0.6 of it, on every particle. SPlisHSPlasH applies it only where a particle
 is compressing now, which costs an error pass per solve to find out; here the projected iterations take
 back what a particle does not need, and the peer dam break took the same iterations (5.2 + 2.1) at the
-same compression (0.047 %) without that pass, 5 % faster (docs/speed.md). The constant-density one was off while it made the tank at rest churn (before issue 6's
-damping sound speed); with the adjoint error it adds less energy to the frictionless tank than a cold
-start (+0.54 against +0.78 J in the first second) and cut the peer dam break's iterations from 11.8 to
-7.7 per step at the same compression. 0.6 instead of 0.5 cuts them from 6.6 to 5.3 at the same
+same compression (0.047 %) without that pass, 5 % faster (docs/speed.md). The constant-density one was
+off while it made the tank at rest churn (before issue 6's damping sound speed); with the adjoint
+error it adds less energy to the frictionless tank than a cold start (+0.54 against +0.78 J in the
+first second) and cut the peer dam break's iterations from 11.8 to 7.7 per step at the same
+compression. 0.6 instead of 0.5 cuts them from 6.6 to 5.3 at the same
 compression (0.047 %) and lowers the tank's pressure-profile error (0.050 -> 0.039 at 0.025 m); 0.75
 broke the profile (0.28 at 0.0375 m) and 1.0 kept the tank at rest moving (0.11 m/s after 15 s) and
 added energy to the frictionless one (docs/speed.md).
