@@ -132,8 +132,9 @@ INSERTION_SORT_MAX = 32
 
 @njit(cache=True, parallel=True)
 def _order_cells_by_x(pos, m, starts, order):
-    """Within each of the m occupied cells, put ``order`` in ascending x of its points, stably (an
-    insertion sort: the caller keeps last step's order, so a cell is nearly in order already)."""
+    """Within each of the m occupied cells, put ``order`` in ascending x of its points, stably: an
+    insertion sort (the caller keeps last step's order, so a cell is nearly in order already), a merge
+    sort for a cell of more than INSERTION_SORT_MAX points."""
     for k in prange(m):
         if starts[k + 1] - starts[k] > INSERTION_SORT_MAX:
             members = order[starts[k]:starts[k + 1]].copy()
