@@ -27,19 +27,71 @@ from .kernels import FASTMATH, kernel_w
 ROW_CHUNK = 64
 
 
+#: slab axes of the pair pass on more than one thread (``_slab_plan`` chooses)
+SLABS_Z, SLABS_Y = 0, 1
+
+
+@njit(cache=True)
+def _slab_plan(cell, n, dims, layers, workers, starts):
+    """Which slabs the pair pass deals to its ``workers`` threads: SLABS_Y when slabs of ``layers`` rows
+    in y would share the particles out better than slabs of ``layers`` layers in z, else SLABS_Z. For
+    each, the particles of the busiest worker summed over the phases (the parallel pass's critical
+    path), with the slabs dealt out as _density_and_lists deals them. Water lying flat (a basin, a dam
+    break that has spread) fills few z slabs. Also fills starts[z], the first sorted slot of cell layer
+    z (starts[dims[2]] = n). One pass over the sorted cells that follows the row boundaries (an integer
+    division per particle took 1 ms of the peer dam break's 8 ms pass)."""
+    in_z = np.zeros(dims[2], dtype=np.int64)
+    in_y = np.zeros(dims[1], dtype=np.int64)
+    row = cell[0] // dims[0] if n > 0 else 0
+    cy = row % dims[1]
+    cz = row // dims[1]
+    row_end = (row + 1) * dims[0]
+    starts[: cz + 1] = 0
+    for i in range(n):
+        while cell[i] >= row_end:  # the next row
+            row_end += dims[0]
+            cy += 1
+            if cy == dims[1]:
+                cy = 0
+                cz += 1
+                starts[cz] = i
+        in_z[cz] += 1
+        in_y[cy] += 1
+    starts[cz + 1:] = n
+    costs = np.zeros(2, dtype=np.int64)
+    load = np.zeros(workers, dtype=np.int64)
+    for axis in range(2):
+        counts = in_z if axis == SLABS_Z else in_y
+        phases = 2 if axis == SLABS_Z else 3
+        for phase in range(phases):
+            load[:] = 0
+            for c in range(counts.size):
+                s = c // layers
+                if s % phases == phase:
+                    load[(s // phases) % workers] += counts[c]
+            costs[axis] += load.max()
+    return SLABS_Y if costs[SLABS_Y] < costs[SLABS_Z] else SLABS_Z
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
-                       layers, workers, nbr, nbr_count, wnbr, wnbr_count, out):
+                       layers, workers, axis, starts, nbr, nbr_count, wnbr, wnbr_count, out):
     """Fill density out[:n] and the lists. Counts are the true neighbour counts; where one exceeds the
     list width only the first ``width`` were stored, and the caller widens the lists and calls again.
 
-    Threads take slabs of ``layers`` (>= reach) cell layers in z, even slabs first, then odd ones: a
-    slab's forward pairs reach only into itself and the next slab, so no two threads write one row.
-    The slabs span the occupied layers only, and each of the ``workers`` (numba's thread count) takes
-    every workers-th slab of a phase: numba hands each thread one contiguous block of a prange, which
-    gave one thread all of a tank's water and the other its empty top (2 threads: no faster than 1;
-    interleaved: 1.8x on the peer dam break). With a single slab (one thread) each list comes out in
-    ascending order.
+    ``axis`` SLABS_Z: threads take slabs of ``layers`` (>= reach) cell layers in z, even slabs first,
+    then odd ones: a slab's forward pairs reach only into itself and the next slab, so no two threads
+    write one row. The slabs span the occupied layers only, and each of the ``workers`` (numba's thread
+    count) takes every workers-th slab of a phase: numba hands each thread one contiguous block of a
+    prange, which gave one thread all of a tank's water and the other its empty top (2 threads: no
+    faster than 1; interleaved: 1.8x on the peer dam break). With a single slab (one thread) each list
+    comes out in ascending order.
+
+    SLABS_Y: slabs of ``layers`` (>= reach) rows in y through all layers, in three phases (slab s in
+    phase s mod 3): forward pairs reach ``reach`` rows to either side in y (the rows of the layers
+    above run from -reach to +reach), so two slabs of one phase, three slabs apart, never write one row.
+    A slab is one run of sorted slots per layer (``starts``: the layers' first slots). For water lying
+    flat, as in the fountain's basin (``_slab_plan`` chooses).
     """
     self_w = kernel_w(0.0, h, kind)
     for i in prange(n):
@@ -48,6 +100,25 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
     if n == 0:
         return
     plane = dims[0] * dims[1]
+    if axis == SLABS_Y:
+        z_first = cell[0] // plane
+        z_last = cell[n - 1] // plane
+        slabs = (dims[1] + layers - 1) // layers
+        for phase in range(3):
+            for worker in prange(workers):
+                for s in range(phase + 3 * worker, slabs, 3 * workers):
+                    y0 = s * layers
+                    y1 = min(y0 + layers, dims[1])
+                    for z in range(z_first, z_last + 1):
+                        a, b = starts[z], starts[z + 1]
+                        if a == b:
+                            continue
+                        first = a + first_at_or_after(cell[a:b], b - a, z * plane + y0 * dims[0])
+                        last = a + first_at_or_after(cell[a:b], b - a, z * plane + y1 * dims[0])
+                        if first < last:
+                            _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi,
+                                        bspan, nbr, nbr_count, wnbr, wnbr_count, out, first, last)
+        return
     # the slab pairs (2 p, 2 p + 1) that hold occupied layers (cells are sorted, z slowest); slabs stay
     # on the same grid of layers whatever is occupied, so the summation order does not shift
     pair_first = cell[0] // plane // (2 * layers)
@@ -179,6 +250,7 @@ class NeighbourLists:
         #: the longest fluid and wall rows of the last density pass (pairs.PairCache sizes its rows by them)
         self.fullest = 0
         self.fullest_wall = 0
+        self._starts = np.zeros(0, dtype=np.int64)  # the cell layers' first sorted slots (SLABS_Y)
         self.nbr = np.zeros((0, self.width), dtype=np.int32)
         self.reserve(capacity)
 
@@ -193,17 +265,28 @@ class NeighbourLists:
         self.wall_nbr = np.zeros((self.capacity, self.wall_width), dtype=np.int32)
         self.wall_count = np.zeros(self.capacity, dtype=np.int32)
 
-    def density(self, pos, mass, n, grid, walls, h, kind, out, layers: int | None = None) -> None:
+    def density(self, pos, mass, n, grid, walls, h, kind, out, layers: int | None = None,
+                axis: int | None = None) -> None:
         """Summation density into out[:n] and the lists, widening them (rarely) when a particle has more
-        neighbours than fit. ``layers``: cell layers per thread's slab (default: one slab for one thread,
-        the thinnest slabs for more)."""
+        neighbours than fit. ``layers``: cell layers (or rows) per thread's slab (default: one slab for
+        one thread, the thinnest slabs for more); ``axis``: SLABS_Z or SLABS_Y (default: one slab in z
+        for one thread, else ``_slab_plan``'s choice)."""
         self.reserve(n)
+        workers = numba.get_num_threads()
         if layers is None:
-            layers = int(grid.dims[2]) if numba.get_num_threads() == 1 else grid.reach
+            layers = int(grid.dims[2]) if workers == 1 else grid.reach
+        if self._starts.size < grid.dims[2] + 1:
+            self._starts = np.zeros(grid.dims[2] + 1, dtype=np.int64)
+        if workers > 1 or axis == SLABS_Y:
+            planned = _slab_plan(grid.cell, n, grid.dims, layers, workers, self._starts)
+            axis = planned if axis is None else axis
+        else:
+            axis = SLABS_Z
         while True:
             _density_and_lists(pos, mass, n, grid.cell, grid.span, grid.dims, grid.lo, grid.cell_size,
                                grid.reach, h, kind, walls.position, walls.psi, walls.grid.span, layers,
-                               numba.get_num_threads(), self.nbr, self.count, self.wall_nbr, self.wall_count, out)
+                               workers, axis, self._starts, self.nbr, self.count, self.wall_nbr, self.wall_count,
+                               out)
             self.fullest = int(self.count[:n].max()) if n else 0
             self.fullest_wall = int(self.wall_count[:n].max()) if n else 0
             if self.fullest <= self.width and self.fullest_wall <= self.wall_width:

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from fountain_sim.sph.boundary import BoundaryParticles
-from fountain_sim.sph.density import NeighbourLists
+from fountain_sim.sph.density import SLABS_Y, SLABS_Z, NeighbourLists, _slab_plan
 from fountain_sim.sph.grid import INSERTION_SORT_MAX, UniformGrid
 
 
@@ -14,9 +14,10 @@ def brute_force(points, radius):
     return [set(np.nonzero(row)[0]) for row in close]
 
 
-def grid_neighbours(points, lo, hi, radius, reach=1, layers=None):
+def grid_neighbours(points, lo, hi, radius, reach=1, layers=None, axis=None):
     """Neighbours as the engine finds them: grid sort, then the density pass that fills the lists
-    (``layers``: the threads' slab thickness in cells; None: the engine's choice)."""
+    (``layers``: the threads' slab thickness in cells, ``axis`` their direction; None: the engine's
+    choice)."""
     n = len(points)
     grid = UniformGrid(lo, hi, radius / reach, n, reach)
     order = grid.sort(points, n).copy()
@@ -27,7 +28,7 @@ def grid_neighbours(points, lo, hi, radius, reach=1, layers=None):
     lists.wall_width = 4
     lists.capacity = 0
     lists.reserve(n)
-    lists.density(sorted_pts, np.ones(n), n, grid, no_walls, radius, 0, np.zeros(n), layers)
+    lists.density(sorted_pts, np.ones(n), n, grid, no_walls, radius, 0, np.zeros(n), layers, axis)
     result = [set() for _ in points]
     for k in range(n):
         result[order[k]] = set(order[lists.nbr[k, :lists.count[k]]])
@@ -36,17 +37,20 @@ def grid_neighbours(points, lo, hi, radius, reach=1, layers=None):
 
 @pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("slabs", ["one", "thinnest"])
-def test_random_points_match_brute_force(reach, slabs):
-    """Both slab layouts of the pair pass (one thread: one slab; more: slabs of ``reach`` layers)."""
+@pytest.mark.parametrize("axis", [SLABS_Z, SLABS_Y])
+def test_random_points_match_brute_force(reach, slabs, axis):
+    """Both slab layouts of the pair pass (one thread: one slab; more: slabs of ``reach`` layers),
+    in z and in y."""
     rng = np.random.default_rng(0)
     pts = rng.uniform(0.0, 1.0, (1500, 3))
     layers = 10 ** 6 if slabs == "one" else reach
-    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.07, reach, layers)[0] == brute_force(pts, 0.07)
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], 0.07, reach, layers, axis)[0] == brute_force(pts, 0.07)
 
 
 @pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("layers", [None, 1])
-def test_points_on_cell_faces_domain_edges_and_outside(reach, layers):
+@pytest.mark.parametrize("axis", [None, SLABS_Y])
+def test_points_on_cell_faces_domain_edges_and_outside(reach, layers, axis):
     """Exact cell-face coordinates, the domain faces, and points far outside the grid are all found."""
     rng = np.random.default_rng(1)
     r = 0.1
@@ -54,7 +58,7 @@ def test_points_on_cell_faces_domain_edges_and_outside(reach, layers):
     jittered = faces + rng.choice([-1e-12, 0.0, 1e-12], faces.shape)
     outside = rng.uniform(-0.5, 1.5, (400, 3))                   # many outside [0, 1]^3
     pts = np.concatenate([faces, jittered, outside, rng.uniform(0, 1, (300, 3))])
-    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r, reach, layers and reach)[0] == brute_force(pts, r)
+    assert grid_neighbours(pts, [0, 0, 0], [1, 1, 1], r, reach, layers and reach, axis)[0] == brute_force(pts, r)
 
 
 def test_the_sort_is_by_cell_then_by_x_stable_and_cells_are_contiguous():
@@ -101,7 +105,8 @@ def test_degenerate_grid_one_cell():
 
 @pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("layers", [None, 1, 2])
-def test_density_and_wall_lists_match_brute_force(reach, layers):
+@pytest.mark.parametrize("axis", [SLABS_Z, SLABS_Y])
+def test_density_and_wall_lists_match_brute_force(reach, layers, axis):
     """Density (each fluid pair visited once, added to both) and the wall lists, against direct sums,
     with particles and walls inside and outside the grid."""
     from fountain_sim.sph.kernels import kernel_values
@@ -120,7 +125,7 @@ def test_density_and_wall_lists_match_brute_force(reach, layers):
     b.psi[:] = rng.uniform(0.5, 1.5, b.n)
     lists = NeighbourLists(n, 2.0)
     rho = np.zeros(n)
-    lists.density(p, mass, n, grid, b, h, 0, rho, layers and layers * reach)
+    lists.density(p, mass, n, grid, b, h, 0, rho, layers and layers * reach, axis)
 
     rf = np.sqrt(((p[:, None] - p[None]) ** 2).sum(-1))
     rw = np.sqrt(((p[:, None] - b.position[None]) ** 2).sum(-1))
@@ -130,6 +135,22 @@ def test_density_and_wall_lists_match_brute_force(reach, layers):
     for i in range(n):
         assert set(lists.wall_nbr[i, :lists.wall_count[i]]) == set(np.nonzero(rw[i] < h)[0])
         assert sorted(lists.nbr[i, :lists.count[i]]) == sorted(set(np.nonzero(rf[i] < h)[0]) - {i})
+
+
+def test_the_threads_slab_flat_water_in_y_and_a_tall_column_in_z():
+    """The pair pass deals slabs across the axis that shares the particles out better: a basin's
+    water lies in two cell layers (z slabs would give one thread all of it), a column stands in few rows."""
+    rng = np.random.default_rng(5)
+    lo, hi, h = np.zeros(3), np.ones(3), 0.05
+    flat = np.c_[rng.uniform(0.0, 1.0, (3000, 2)), rng.uniform(0.0, 0.09, 3000)]
+    column = np.c_[rng.uniform(0.0, 1.0, 3000), rng.uniform(0.45, 0.55, 3000), rng.uniform(0.0, 1.0, 3000)]
+    for pts, expected in ((flat, SLABS_Y), (column, SLABS_Z)):
+        grid = UniformGrid(lo, hi, h, len(pts), 1)
+        grid.sort(pts, len(pts))
+        starts = np.zeros(grid.dims[2] + 1, dtype=np.int64)
+        assert _slab_plan(grid.cell, len(pts), grid.dims, 1, 2, starts) == expected
+        layer = grid.cell[: len(pts)] // (grid.dims[0] * grid.dims[1])
+        assert np.array_equal(starts, np.searchsorted(layer, np.arange(grid.dims[2] + 1)))
 
 
 def test_sparse_domain_and_repeated_sorts_leave_no_stale_cells():
