@@ -32,8 +32,8 @@ SLABS_Z, SLABS_Y = 0, 1
 
 
 @njit(cache=True)
-def _slab_plan(cell, n, dims, layers, workers, starts):
-    """Which slabs the pair pass deals to its ``workers`` threads: SLABS_Y when slabs of ``layers`` rows
+def _slab_plan(cell, n, dims, layers, rows, workers, starts):
+    """Which slabs the pair pass deals to its ``workers`` threads: SLABS_Y when slabs of ``rows`` rows
     in y would share the particles out better than slabs of ``layers`` layers in z, else SLABS_Z. For
     each, the particles of the busiest worker summed over the phases (the parallel pass's critical
     path), with the slabs dealt out as _density_and_lists deals them. Water lying flat (a basin, a dam
@@ -63,10 +63,11 @@ def _slab_plan(cell, n, dims, layers, workers, starts):
     for axis in range(2):
         counts = in_z if axis == SLABS_Z else in_y
         phases = 2 if axis == SLABS_Z else 3
+        thick = layers if axis == SLABS_Z else rows
         for phase in range(phases):
             load[:] = 0
             for c in range(counts.size):
-                s = c // layers
+                s = c // thick
                 if s % phases == phase:
                     load[(s // phases) % workers] += counts[c]
             costs[axis] += load.max()
@@ -269,22 +270,27 @@ class NeighbourLists:
                 axis: int | None = None) -> None:
         """Summation density into out[:n] and the lists, widening them (rarely) when a particle has more
         neighbours than fit. ``layers``: cell layers (or rows) per thread's slab (default: one slab for
-        one thread, the thinnest slabs for more); ``axis``: SLABS_Z or SLABS_Y (default: one slab in z
-        for one thread, else ``_slab_plan``'s choice)."""
+        one thread; for more, z slabs of ``reach`` layers or y slabs of 2 ``reach`` rows: thinner y
+        slabs took 8 % longer on the fountain, 3 % on the peer dam break); ``axis``: SLABS_Z or
+        SLABS_Y (default: one slab in z for one thread, else ``_slab_plan``'s choice)."""
         self.reserve(n)
         workers = numba.get_num_threads()
         if layers is None:
             layers = int(grid.dims[2]) if workers == 1 else grid.reach
+            rows = 2 * grid.reach
+        else:
+            rows = layers
         if self._starts.size < grid.dims[2] + 1:
             self._starts = np.zeros(grid.dims[2] + 1, dtype=np.int64)
         if workers > 1 or axis == SLABS_Y:
-            planned = _slab_plan(grid.cell, n, grid.dims, layers, workers, self._starts)
+            planned = _slab_plan(grid.cell, n, grid.dims, layers, rows, workers, self._starts)
             axis = planned if axis is None else axis
         else:
             axis = SLABS_Z
+        thickness = rows if axis == SLABS_Y else layers
         while True:
             _density_and_lists(pos, mass, n, grid.cell, grid.span, grid.dims, grid.lo, grid.cell_size,
-                               grid.reach, h, kind, walls.position, walls.psi, walls.grid.span, layers,
+                               grid.reach, h, kind, walls.position, walls.psi, walls.grid.span, thickness,
                                workers, axis, self._starts, self.nbr, self.count, self.wall_nbr, self.wall_count,
                                out)
             self.fullest = int(self.count[:n].max()) if n else 0

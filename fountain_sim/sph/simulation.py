@@ -42,6 +42,12 @@ FORCE_FACTOR = 0.25
 #: threads took the same (0.83 / 0.85 ms at 32,768, 2.61 / 2.57 at 97,336).
 GRID_PARALLEL_MIN = 75000
 
+#: the same on TBB, whose workers wake in microseconds: the stage alone, 1 / 2 threads, on a sorted
+#: state (2026-12-14, the fountain after one lifetime and the peer case rescaled): 1,840 particles
+#: 0.069 / 0.105 ms, 3,296 0.096 / 0.140, 4,096 0.104 / 0.133, but 10,648 0.248 / 0.220 and 32,768
+#: 0.80 / 0.59.
+GRID_PARALLEL_MIN_TBB = 8000
+
 #: the fewest particles whose step runs on more than one thread on numba's TBB layer (on OpenMP: the
 #: solver's ``parallel_min_particles``). Measured 2026-12-14, 2 threads against 1 on TBB, ms per step:
 #: the 488-particle jet 0.106 / 0.072, the DFSPH tank at 125 particles 0.42 / 0.28, at 512 0.73 / 0.77,
@@ -268,7 +274,7 @@ class Simulation:
         """Sort particles by grid cell and reorder every particle array into that order."""
         if not self.uses_grid:
             return
-        few = self.pool.n < GRID_PARALLEL_MIN and wakeups_are_slow()
+        few = self.pool.n < (GRID_PARALLEL_MIN if wakeups_are_slow() else GRID_PARALLEL_MIN_TBB)
         with self.timed("grid"), numba_threads(1 if few else None):
             self.walls.share_table(self.grid)
             order = self.grid.sort(self.pool.arrays["position"], self.pool.n)

@@ -148,7 +148,7 @@ def test_the_threads_slab_flat_water_in_y_and_a_tall_column_in_z():
         grid = UniformGrid(lo, hi, h, len(pts), 1)
         grid.sort(pts, len(pts))
         starts = np.zeros(grid.dims[2] + 1, dtype=np.int64)
-        assert _slab_plan(grid.cell, len(pts), grid.dims, 1, 2, starts) == expected
+        assert _slab_plan(grid.cell, len(pts), grid.dims, 1, 2, 2, starts) == expected
         layer = grid.cell[: len(pts)] // (grid.dims[0] * grid.dims[1])
         assert np.array_equal(starts, np.searchsorted(layer, np.arange(grid.dims[2] + 1)))
 
