@@ -38,8 +38,9 @@ def _slab_plan(cell, n, dims, layers, rows, workers, starts):
     each, the particles of the busiest worker summed over the phases (the parallel pass's critical
     path), with the slabs dealt out as _density_and_lists deals them. Water lying flat (a basin, a dam
     break that has spread) fills few z slabs. Also fills starts[z], the first sorted slot of cell layer
-    z (starts[dims[2]] = n). One pass over the sorted cells that follows the row boundaries (an integer
-    division per particle took 1 ms of the peer dam break's 8 ms pass)."""
+    z (starts[dims[2]] = n). One pass over the sorted cells that follows the row boundaries: 0.08 ms at
+    32,768 particles (a first version that divided per particle for its layer and row made the peer
+    dam break's density stage slower, not faster)."""
     in_z = np.zeros(dims[2], dtype=np.int64)
     in_y = np.zeros(dims[1], dtype=np.int64)
     row = cell[0] // dims[0] if n > 0 else 0
