@@ -135,6 +135,14 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
                             first_at_or_after(cell, n, z1 * plane))
 
 
+@njit(cache=True, inline="always")
+def _past(p, s, e, x_start):
+    """The first of the candidates p[s:e] of a row (ascending x) past x_start, e if none."""
+    while s < e and p[s, 0] <= x_start:
+        s += 1
+    return s
+
+
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _row_hits(p, s, e, xi, yi, zi, x_end, h2, found, found_r2):
     """Test the candidates p[s:e] of a row (ascending x) before x_end, at most ROW_CHUNK of them, without
@@ -205,8 +213,7 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                     s, e = row_span(span, dims, cx, y, z, reach)
                     if dz == 0 and dy == 0:
                         s = i + 1
-                    while s < e and pos[s, 0] <= x_start:
-                        s += 1
+                    s = _past(pos, s, e, x_start)
                     while s < e:
                         m, s, e = _row_hits(pos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
                         for q in range(m):
@@ -223,8 +230,7 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                             nbr_count[j] = kj + 1
                 if has_walls:
                     s, e = row_span(bspan, dims, cx, y, z, reach)
-                    while s < e and bpos[s, 0] <= x_start:
-                        s += 1
+                    s = _past(bpos, s, e, x_start)
                     while s < e:
                         m, s, e = _row_hits(bpos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
                         for q in range(m):
