@@ -289,10 +289,10 @@ class NeighbourLists:
             rows = layers
         if self._starts.size < grid.dims[2] + 1:
             self._starts = np.zeros(grid.dims[2] + 1, dtype=np.int64)
-        if workers > 1 or axis == SLABS_Y:
+        if axis == SLABS_Y or (axis is None and workers > 1):  # y slabs need the layers' starts
             planned = _slab_plan(grid.cell, n, grid.dims, layers, rows, workers, self._starts)
             axis = planned if axis is None else axis
-        else:
+        elif axis is None:
             axis = SLABS_Z
         thickness = rows if axis == SLABS_Y else layers
         while True:
