@@ -135,14 +135,6 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
                             first_at_or_after(cell, n, z1 * plane))
 
 
-@njit(cache=True, inline="always")
-def _past(p, s, e, x_start):
-    """The first of the candidates p[s:e] of a row (ascending x) past x_start, e if none."""
-    while s < e and p[s, 0] <= x_start:
-        s += 1
-    return s
-
-
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _row_hits(p, s, e, xi, yi, zi, x_end, h2, found, found_r2):
     """Test the candidates p[s:e] of a row (ascending x) before x_end, at most ROW_CHUNK of them, without
@@ -169,11 +161,14 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                 nbr, nbr_count, wnbr, wnbr_count, out, first, last):
     """The pairs of particles first..last-1 (one slab) with their forward fluid and all wall candidates.
 
-    A row's fluid and walls are in ascending x (grid.py, boundary.py), so only the candidates within
-    the reach left in x, sqrt(h^2 - gy^2 - gz^2), are tested. Each row is walked in two loops: the
-    first tests distances and keeps the neighbours in a small buffer without a branch on the test
-    (``found += r2 < h2``), the second evaluates the kernel and writes the lists for the neighbours
-    only. One loop that branched on each test mispredicted a third of them: the peer dam break's pass
+    A row's fluid and walls are in ascending x (grid.py, boundary.py), so a row's walk stops at the
+    first candidate past the reach left in x, xi + sqrt(h^2 - gy^2 - gz^2). It starts at the row's
+    first candidate: skipping those left of xi - sqrt(...) first, in a loop whose exit the branch
+    predictor misses, took longer than testing them (the peer dam break's pass at 0.5 s 16.0 -> 14.7
+    ms, the fountain's 1.52 -> 1.38 ms at 1 thread; docs/speed.md, seventh session). Each row is
+    walked in two loops: the first tests distances and keeps the neighbours in a small buffer without
+    a branch on the test (``found += r2 < h2``), the second evaluates the kernel and writes the lists
+    for the neighbours only. One loop that branched on each test mispredicted a third of them: the peer dam break's pass
     took 17.1 ms in one loop against 13.0 in two at one thread (docs/speed.md, fifth session)."""
     has_walls = bpos.shape[0] > 0
     width = nbr.shape[1]
@@ -205,15 +200,12 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                 gy = slab_gap(yi, y, lo[1], cell_size, dims[1])
                 if gy * gy + gz * gz >= h2:
                     continue  # the whole row is out of reach
-                # the x window of the row (the margin keeps rounding from cutting a neighbour off)
-                rx = math.sqrt(h2 - gy * gy - gz * gz) + margin
-                x_start = xi - rx
-                x_end = xi + rx
+                # where the row leaves reach in x (the margin keeps rounding from cutting a neighbour off)
+                x_end = xi + math.sqrt(h2 - gy * gy - gz * gz) + margin
                 if dz > 0 or (dz == 0 and dy >= 0):  # a forward row: fluid pairs (i, j > i)
                     s, e = row_span(span, dims, cx, y, z, reach)
                     if dz == 0 and dy == 0:
                         s = i + 1
-                    s = _past(pos, s, e, x_start)
                     while s < e:
                         m, s, e = _row_hits(pos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
                         for q in range(m):
@@ -230,7 +222,6 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                             nbr_count[j] = kj + 1
                 if has_walls:
                     s, e = row_span(bspan, dims, cx, y, z, reach)
-                    s = _past(bpos, s, e, x_start)
                     while s < e:
                         m, s, e = _row_hits(bpos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
                         for q in range(m):

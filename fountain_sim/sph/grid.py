@@ -4,7 +4,7 @@ Cells are one support radius wide divided by ``reach`` (1 or 2), so every neighb
 lies within ``reach`` cells of its own on each axis. Particles are sorted by cell, and by x within a
 cell, and the caller reorders its particle arrays into that order, so a neighbour loop streams through
 memory: the cells of one (y, z) row are contiguous and are read as one span in ascending x (the density
-pass tests only the x window within reach). With half-width cells (reach 2) and rows skipped when their
+pass stops a row's walk past the reach in x). With half-width cells (reach 2) and rows skipped when their
 slab lies farther than the support, a particle examines about 45 % fewer candidates than with the 27
 full cells.
 
