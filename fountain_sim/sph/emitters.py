@@ -57,6 +57,19 @@ def _near(pos, n, px, py, pz, radius, out):
 
 
 @njit(cache=True)
+def _within(pos, near, count, first_new, n, px, py, pz, radius):
+    """Whether any of the rows near[:count] and first_new..n-1 (this step's placements) lies closer
+    than ``radius`` to the point (compiled: in numpy this check took a third of the fountain's
+    emission stage)."""
+    r2 = radius * radius
+    for k in range(count + n - first_new):
+        i = near[k] if k < count else first_new + k - count
+        if (pos[i, 0] - px) ** 2 + (pos[i, 1] - py) ** 2 + (pos[i, 2] - pz) ** 2 < r2:
+            return True
+    return False
+
+
+@njit(cache=True)
 def _place_density(cpos, crho, cmass, nc, wpos, wpsi, wrows, nw, px, py, pz, m, h, kind, limit, cw):
     """Summation density [kg/m^3] a particle of mass ``m`` [kg] placed at p would have (itself, the
     nc fluid candidates, the nw wall rows ``wrows``), or -1 if it or any candidate (whose density is
@@ -187,10 +200,6 @@ class FountainEmitter:
         return placed
 
     def _blocked(self, p, clearance: float, count: int, placed: int) -> bool:
-        pos = self.sim.pool.arrays["position"]
-        first_new = self.sim.pool.n - placed
-        rows = np.concatenate([self._near[:count], np.arange(first_new, self.sim.pool.n)])
-        if rows.size == 0:
-            return False
-        d = pos[rows] - np.asarray(p)
-        return bool(np.min(np.einsum("ij,ij->i", d, d)) < clearance * clearance)
+        n = self.sim.pool.n
+        return _within(self.sim.pool.arrays["position"], self._near, count, n - placed, n, p[0], p[1], p[2],
+                       clearance)
