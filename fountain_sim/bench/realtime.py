@@ -7,6 +7,8 @@ to stay 0.05 m above it), the jets and the emitter stay as they are. After the e
 reached their steady number (one lifetime, 4 s), ``/fountain/stats`` and ``/fountain/particles`` are
 read for a window of wall time: the run holds when the simulated time advanced at least 0.98 x the
 wall time (the node paces itself to 1.0 exactly when it keeps up) and clouds arrived at >= 29 Hz.
+Counts are tried upwards until one fails; then ``--refine`` bisections between the largest count that
+held and the first that did not.
 
 Start-up. With the compile cache warm (a first launch warms it), the wall time from launching the
 node to the first cloud arriving on ``/fountain/particles``.
@@ -224,6 +226,21 @@ def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, c
             "isolated": int(((nl.count[:n] == 0) & (nl.wall_count[:n] == 0)).sum())}
 
 
+def bisect_counts(holds, lo: int, hi: int, steps: int) -> int:
+    """Narrow the largest count that holds between ``lo`` (held) and ``hi`` (did not) with up to ``steps``
+    bisections; ``holds(count)`` runs one count (True / False, or None if the run failed, which stops
+    the search). Returns the largest count found to hold."""
+    for _ in range(steps):
+        mid = (lo + hi) // 2
+        if mid in (lo, hi):
+            break
+        ok = holds(mid)
+        if ok is None:
+            break
+        lo, hi = (mid, hi) if ok else (lo, mid)
+    return lo
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fountain_bench realtime", description=__doc__.splitlines()[0])
     parser.add_argument("--counts", type=int, nargs="+", default=[1500, 3000, 5000, 8000, 10000, 12000],
@@ -234,6 +251,8 @@ def main(argv: list[str]) -> int:
                         "(its default settings) instead of the scene's own")
     parser.add_argument("--cfl", type=float, help="the time-step factor time.cfl (the scene's: 0.4), with "
                         "time.dt_max scaled by cfl / 0.4: an accuracy knob whose price the accuracy sweep measures")
+    parser.add_argument("--refine", type=int, default=2, help="after the ascending counts, this many bisections "
+                        "between the largest count that held and the first that did not")
     parser.add_argument("--no-bridge", action="store_true", help="run the node alone")
     parser.add_argument("--startup-runs", type=int, default=2, help="launches timed (the first warms the cache)")
     parser.add_argument("--engine", action="store_true", help="time the engine alone on each count instead "
@@ -274,19 +293,29 @@ def main(argv: list[str]) -> int:
               f"(the first run {'may include' if len(starts) > 1 else 'includes any'} compiling)")
         print(f"{'asked':>6} {'alive':>6} {'at start':>8} {'sim s/wall s':>12} {'min factor':>10} {'clouds Hz':>9}  holds")
         rows = []
-        for count in args.counts:
+
+        def run(count: int) -> dict | None:
             try:
                 r = realtime_run(listener, count, args.solver, args.threads, args.window, bridge, args.cfl)
             except RuntimeError as e:
                 print(f"{count:>6} failed: {e}")
-                break
+                return None
             rows.append(r)
             print(f"{count:>6} {r['particles']:>6} {r['initial']:>8} {r['factor']:>12.3f} {r['factor_min']:>10.3f} "
                   f"{r['cloud_hz']:>9.1f}  {'yes' if r['holds'] else 'no'}")
-            if not r["holds"]:
+            return r
+
+        for count in args.counts:
+            r = run(count)
+            if r is None or not r["holds"]:
                 break
+        held = [r["count"] for r in rows if r["holds"]]
+        failed = [r["count"] for r in rows if not r["holds"]]
+        if held and failed:
+            bisect_counts(lambda c: None if (r := run(c)) is None else r["holds"], held[-1], failed[0], args.refine)
     finally:
         listener.close()
+    rows.sort(key=lambda r: r["count"])
     held = [r for r in rows if r["holds"]]
     best = f"{held[-1]['particles']} particles" if held else "none of the counts tried"
     summary = f"largest that holds real time (>= {HOLD_FACTOR} sim s per wall s, >= {HOLD_CLOUD_HZ:g} Hz clouds): {best}"

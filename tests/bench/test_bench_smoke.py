@@ -109,3 +109,20 @@ def test_readme_blocks_of_other_commands_stay(tmp_path):
     assert "first" not in text and "Not yet generated" not in text
     assert text.index("<!-- peers -->\nsecond\n<!-- /peers -->") < text.index("<!-- scaling -->\ngrowth\n")
     assert text.endswith("<!-- speed:end -->\ntail\n")
+
+
+def test_realtime_bisects_between_the_last_count_that_held_and_the_first_that_did_not():
+    from fountain_sim.bench.realtime import bisect_counts
+
+    tried = []
+
+    def holds(count):  # a machine that holds up to 2,140 particles
+        tried.append(count)
+        return count <= 2140
+
+    assert bisect_counts(holds, 1500, 2500, 2) == 2000
+    assert tried == [2000, 2250]
+    tried.clear()
+    assert bisect_counts(holds, 1500, 2500, 4) == 2125 and tried == [2000, 2250, 2125, 2187]
+    assert bisect_counts(lambda c: None, 1500, 2500, 3) == 1500  # a run that failed stops the search
+    assert bisect_counts(holds, 1500, 1501, 3) == 1500           # nothing left between them
