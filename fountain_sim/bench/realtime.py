@@ -8,7 +8,8 @@ reached their steady number (one lifetime, 4 s), ``/fountain/stats`` and ``/foun
 read for a window of wall time: the run holds when the simulated time advanced at least 0.98 x the
 wall time (the node paces itself to 1.0 exactly when it keeps up) and clouds arrived at >= 29 Hz.
 Counts are tried upwards until one fails; then ``--refine`` bisections between the largest count that
-held and the first that did not.
+held and the first that did not, as far as the basin water, which comes in whole layers of particles,
+has a fountain between them.
 
 Start-up. With the compile cache warm (a first launch warms it), the wall time from launching the
 node to the first cloud arriving on ``/fountain/particles``.
@@ -312,7 +313,15 @@ def main(argv: list[str]) -> int:
         held = [r["count"] for r in rows if r["holds"]]
         failed = [r["count"] for r in rows if not r["holds"]]
         if held and failed:
-            bisect_counts(lambda c: None if (r := run(c)) is None else r["holds"], held[-1], failed[0], args.refine)
+            def holds(count: int) -> bool | None:
+                # the basin water comes in whole layers: a count whose fountain is one already run has
+                # nothing between it and its neighbour
+                if fountain_with(count, args.solver, args.cfl)[1] in {r["initial"] for r in rows}:
+                    return None
+                r = run(count)
+                return None if r is None else r["holds"]
+
+            bisect_counts(holds, held[-1], failed[0], args.refine)
     finally:
         listener.close()
     rows.sort(key=lambda r: r["count"])
