@@ -163,13 +163,14 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
 
     A row's fluid and walls are in ascending x (grid.py, boundary.py), so a row's walk stops at the
     first candidate past the reach left in x, xi + sqrt(h^2 - gy^2 - gz^2). It starts at the row's
-    first candidate: skipping those left of xi - sqrt(...) first, in a loop whose exit the branch
-    predictor misses, took longer than testing them (the peer dam break's pass at 0.5 s 16.0 -> 14.7
-    ms, the fountain's 1.52 -> 1.38 ms at 1 thread; docs/speed.md, seventh session). Each row is
-    walked in two loops: the first tests distances and keeps the neighbours in a small buffer without
-    a branch on the test (``found += r2 < h2``), the second evaluates the kernel and writes the lists
-    for the neighbours only. One loop that branched on each test mispredicted a third of them: the peer dam break's pass
-    took 17.1 ms in one loop against 13.0 in two at one thread (docs/speed.md, fifth session)."""
+    first candidate: on moving water a loop that first skipped those left of xi - sqrt(...) ended
+    where the branch predictor missed it once per row, and took longer than testing them (the
+    fountain's pass 1.59 -> 1.36-1.61 ms at 1 thread; only a lattice at rest, whose skips repeat, was
+    faster with it: docs/speed.md, seventh session). Each row is walked in two loops: the first tests
+    distances and keeps the neighbours in a small buffer without a branch on the test (``found +=
+    r2 < h2``), the second evaluates the kernel and writes the lists for the neighbours only. One loop
+    that branched on each test mispredicted a third of them: the peer dam break's pass took 17.1 ms in
+    one loop against 13.0 in two at one thread (docs/speed.md, fifth session)."""
     has_walls = bpos.shape[0] > 0
     width = nbr.shape[1]
     wwidth = wnbr.shape[1]
