@@ -165,7 +165,7 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
     first candidate past the reach left in x, xi + sqrt(h^2 - gy^2 - gz^2). It starts at the row's
     first candidate: on moving water a loop that first skipped those left of xi - sqrt(...) ended
     where the branch predictor missed it once per row, and took longer than testing them (the
-    fountain's pass 1.59 -> 1.36-1.61 ms at 1 thread; only a lattice at rest, whose skips repeat, was
+    fountain's pass 1.59-2.05 -> 1.36-1.61 ms at 1 thread; only a lattice at rest, whose skips repeat, was
     faster with it: docs/speed.md, seventh session). Each row is walked in two loops: the first tests
     distances and keeps the neighbours in a small buffer without a branch on the test (``found +=
     r2 < h2``), the second evaluates the kernel and writes the lists for the neighbours only. One loop
