@@ -310,9 +310,9 @@ def main(argv: list[str]) -> int:
             r = run(count)
             if r is None or not r["holds"]:
                 break
-        held = [r["count"] for r in rows if r["holds"]]
-        failed = [r["count"] for r in rows if not r["holds"]]
-        if held and failed:
+        held_counts = [r["count"] for r in rows if r["holds"]]
+        failed_counts = [r["count"] for r in rows if not r["holds"]]
+        if held_counts and failed_counts:
             def holds(count: int) -> bool | None:
                 # the basin water comes in whole layers: a count whose fountain is one already run has
                 # nothing between it and its neighbour
@@ -321,7 +321,7 @@ def main(argv: list[str]) -> int:
                 r = run(count)
                 return None if r is None else r["holds"]
 
-            bisect_counts(holds, held[-1], failed[0], args.refine)
+            bisect_counts(holds, held_counts[-1], failed_counts[0], args.refine)
     finally:
         listener.close()
     rows.sort(key=lambda r: r["count"])
