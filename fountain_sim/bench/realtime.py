@@ -19,6 +19,7 @@ ROS: discovery on localhost only, and a ROS_DOMAIN_ID of its own (``fountain_sim
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import signal
 import subprocess
@@ -39,6 +40,7 @@ HOLD_FACTOR = 0.98
 HOLD_CLOUD_HZ = 29.0
 
 
+@functools.lru_cache(maxsize=None)  # the bisection asks for a count's fountain before it runs it
 def fountain_with(count: int, solver: str | None = None, cfl: float | None = None) -> tuple[Path, int]:
     """A fountain scene file whose basin water plus steady spray is about ``count`` particles (run by
     ``solver`` with its default settings, else the scene's own); ``cfl`` sets ``time.cfl`` and scales
