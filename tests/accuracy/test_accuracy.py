@@ -24,14 +24,31 @@ def test_dfsph_holds_its_tolerance_where_wcsph_at_the_same_step_cannot():
     dfsph = run("hydrostatic", RunConfig("dfsph", spacing=spacing))
     stiffness = 1000.0 * (0.4 * spacing / dt) ** 2 / 7.0  # Tait: c = sqrt(7 B / rho0) = cfl spacing / dt
     wcsph = run("hydrostatic", RunConfig("wcsph", spacing=spacing, stiffness=stiffness))
-    tolerance = scene_for("hydrostatic", RunConfig("dfsph", spacing=spacing)).values["dfsph.density_tolerance"]
+    values = scene_for("hydrostatic", RunConfig("dfsph", spacing=spacing)).values
+    tolerance = values["dfsph.density_tolerance"]
+    least = values["dfsph.min_iterations"] + values["dfsph.min_divergence_iterations"]
     # the same step: DFSPH at dt_max throughout; WCSPH within 5 % of it (its CFL adds the flow speed to c)
     assert dfsph.steps == round(0.5 / dt) and abs(wcsph.steps - dfsph.steps) <= 0.05 * dfsph.steps, \
         (dfsph.steps, wcsph.steps)
     assert dfsph.errors["density_error_mean"] <= tolerance, dfsph.errors
     assert wcsph.errors["density_error_mean"] > 3 * tolerance, wcsph.errors
-    assert dfsph.solver_iterations >= 2 * 2 * dfsph.steps  # both solves, at least two iterations each
+    assert least >= 3 and dfsph.solver_iterations >= least * dfsph.steps  # both solves, each at least its least
     assert wcsph.solver_iterations == wcsph.steps
+
+
+def test_dfsph_runs_at_least_its_least_iterations_per_solve():
+    """The least iterations are settings: every step's solves run at least that many, and more least
+    iterations buy a lower compression at rest (the tolerance alone stops the solve sooner)."""
+    base = scene_for("hydrostatic", RunConfig("dfsph", spacing=0.06))
+    means = []
+    for least, least_v in ((0, 0), (4, 3)):
+        sim = Simulation(base.with_overrides({"dfsph.min_iterations": least,
+                                              "dfsph.min_divergence_iterations": least_v}))
+        for _ in range(20):
+            sim.step()
+            assert sim.solver.iterations >= least and sim.solver.divergence_iterations >= least_v
+        means.append(sim.stats()["density_error_mean"])
+    assert means[1] < means[0], means
 
 
 def test_dfsph_fills_stats_like_wcsph():

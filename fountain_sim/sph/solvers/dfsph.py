@@ -4,8 +4,10 @@
 One step, in SPlisHSPlasH's ``TimeStepDFSPH`` order: neighbours and density; the factors D_i; the
 divergence-free solve on the current velocities; the non-pressure effects; the time step; the
 constant-density solve on the predicted velocities; then the engine's integration, walls and emission.
-Both solves are Jacobi iterations that correct velocities directly and stop on a mean-error tolerance
-(at least two iterations, as in SPlisHSPlasH).
+Both solves are Jacobi iterations that correct velocities directly and stop on a mean-error tolerance,
+after at least ``dfsph.min_iterations`` (constant density, default 2) and
+``dfsph.min_divergence_iterations`` (default 1) iterations, SPlisHSPlasH's minIterations and its
+divergence solve's fixed least one.
 
 Notation (normalised like SPlisHSPlasH): V_j = m_j / rho0 (fluid), V_b = psi_b / rho0 (Akinci wall
 particles, static), grad W_ij = grad_i W(x_i - x_j). With a velocity potential k the correction is
@@ -61,8 +63,6 @@ from ..kernels import FASTMATH
 from ..pairs import PairCache
 from .base import PressureSolver
 
-#: the least iterations of either solve (SPlisHSPlasH's m_minIterations)
-MIN_ITERATIONS = 2
 #: particles with fewer fluid + wall neighbours get no divergence correction (SPlisHSPlasH, 3D)
 MIN_DIVERGENCE_NEIGHBOURS = 20
 #: d(k_i + k_b)/dk_i of a wall pair (the mirrored wall value), and so the weight of the wall term in the errors
@@ -214,9 +214,9 @@ def _warm(previous, n, fraction, out):
 
 @njit(cache=True)
 def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, density, rho0, dt,
-            dt_last, divergence, factor, warm, warm_fraction, tolerance, max_iterations, vel, ksum, k):
+            dt_last, divergence, factor, warm, warm_fraction, tolerance, min_iterations, max_iterations, vel, ksum, k):
     """Jacobi iterations on ``vel`` until the mean error (x dt for divergence) <= tolerance, at least
-    MIN_ITERATIONS; returns (iterations, mean error) and leaves the accumulated k in ``ksum``. One
+    ``min_iterations`` and at most ``max_iterations``; returns (iterations, mean error) and leaves the accumulated k in ``ksum``. One
     compiled loop: no interpreter work between sweeps. ``warm_fraction`` > 0 first applies that
     fraction of ``warm`` (SPlisHSPlasH's warmstartPressureSolve, on every particle: see the module
     docstring).
@@ -243,7 +243,7 @@ def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall
         total = dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum,
                              weight, k, partial)
         error = total / n * unit
-        if error <= tolerance and iterations >= MIN_ITERATIONS:
+        if error <= tolerance and iterations >= min_iterations:
             break
         dfsph_correct(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k, scale,
                       lift, vel)
@@ -261,8 +261,14 @@ class DFSPH(PressureSolver):
                 "(fraction of rho0: 0.001 = 0.1 %)", minimum=1e-7, maximum=0.5),
         Setting("dfsph.divergence_tolerance", "float", 0.01,
                 "stop the divergence solve when mean(D rho/Dt / rho0) * dt is below this", minimum=1e-7, maximum=1.0),
-        Setting("dfsph.max_iterations", "int", 100, "iteration cap of each solve", minimum=MIN_ITERATIONS,
-                maximum=10000),
+        Setting("dfsph.max_iterations", "int", 100, "iteration cap of each solve", minimum=1, maximum=10000),
+        Setting("dfsph.min_iterations", "int", 2,
+                "least iterations of the constant-density solve, whatever its error (SPlisHSPlasH's minIterations)",
+                minimum=0, maximum=10000),
+        Setting("dfsph.min_divergence_iterations", "int", 1,
+                "least iterations of the divergence solve (SPlisHSPlasH's fixed 1; what 2 costs and buys: "
+                "docs/speed.md, eighth session)",
+                minimum=0, maximum=10000),
         Setting("dfsph.divergence_solve", "bool", True, "run the divergence-free solve (Bender & Koschier 2017)"),
         Setting("dfsph.warm_start", "bool", True, "start the divergence solve from the previous step's stiffness"),
         Setting("dfsph.warm_start_density", "bool", True,
@@ -310,7 +316,9 @@ class DFSPH(PressureSolver):
         iterations, error = _jacobi(
             sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
             c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence, self.factor,
-            warm, fraction if on else 0.0, tolerance, v["dfsph.max_iterations"], vel, self.ksum, self.k)
+            warm, fraction if on else 0.0, tolerance,
+            v["dfsph.min_divergence_iterations" if divergence else "dfsph.min_iterations"], v["dfsph.max_iterations"],
+            vel, self.ksum, self.k)
         sim.count("divergence" if divergence else "pressure", iterations)  # stats()['calls']: iterations so far
         return iterations, error
 
