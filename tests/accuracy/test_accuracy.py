@@ -74,10 +74,14 @@ def test_dfsph_scene_rejects_wcsph_settings_by_name():
 
 @pytest.mark.parametrize("solver", ["wcsph", "dfsph"])
 def test_hydrostatic_pressure_error_falls_with_spacing(solver):
+    """At 0.0375 and at 0.025 m below the 0.06 m tank's error: at rest DFSPH's pressure is what its solves,
+    stopping on a mean error, leave over many steps, and a change can let it drift at one spacing only
+    (one least divergence iteration: 0.25 at 0.025 m, against 0.06 with two)."""
     coarse = run("hydrostatic", RunConfig(solver, spacing=0.06, cfl=0.4))
-    fine = run("hydrostatic", RunConfig(solver, spacing=0.0375, cfl=0.4))
-    assert fine.errors["pressure_profile_error"] < 0.9 * coarse.errors["pressure_profile_error"], \
-        (coarse.errors, fine.errors)
+    for spacing in (0.0375, 0.025):
+        fine = run("hydrostatic", RunConfig(solver, spacing=spacing, cfl=0.4))
+        assert fine.errors["pressure_profile_error"] < 0.9 * coarse.errors["pressure_profile_error"], \
+            (spacing, coarse.errors, fine.errors)
 
 
 def test_dam_break_front_error_falls_with_spacing():

@@ -5,9 +5,10 @@ One step, in SPlisHSPlasH's ``TimeStepDFSPH`` order: neighbours and density; the
 divergence-free solve on the current velocities; the non-pressure effects; the time step; the
 constant-density solve on the predicted velocities; then the engine's integration, walls and emission.
 Both solves are Jacobi iterations that correct velocities directly and stop on a mean-error tolerance,
-after at least ``dfsph.min_iterations`` (constant density, default 2) and
-``dfsph.min_divergence_iterations`` (default 1) iterations, SPlisHSPlasH's minIterations and its
-divergence solve's fixed least one.
+after at least ``dfsph.min_iterations`` (constant density, default 2, SPlisHSPlasH's minIterations) and
+``dfsph.min_divergence_iterations`` (default 2; SPlisHSPlasH's divergence solve runs at least 1, which
+here let the pressure of a tank at rest at 0.025 m drift to 0.25 of rho0 g H from hydrostatic, against
+0.06 with 2) iterations.
 
 Notation (normalised like SPlisHSPlasH): V_j = m_j / rho0 (fluid), V_b = psi_b / rho0 (Akinci wall
 particles, static), grad W_ij = grad_i W(x_i - x_j). With a velocity potential k the correction is
@@ -265,9 +266,9 @@ class DFSPH(PressureSolver):
         Setting("dfsph.min_iterations", "int", 2,
                 "least iterations of the constant-density solve, whatever its error (SPlisHSPlasH's minIterations)",
                 minimum=0, maximum=10000),
-        Setting("dfsph.min_divergence_iterations", "int", 1,
-                "least iterations of the divergence solve (SPlisHSPlasH's fixed 1; what 2 costs and buys: "
-                "docs/speed.md, eighth session)",
+        Setting("dfsph.min_divergence_iterations", "int", 2,
+                "least iterations of the divergence solve (SPlisHSPlasH's is 1: faster, but here the pressure of "
+                "fine tanks at rest drifts from hydrostatic; docs/speed.md, eighth session)",
                 minimum=0, maximum=10000),
         Setting("dfsph.divergence_solve", "bool", True, "run the divergence-free solve (Bender & Koschier 2017)"),
         Setting("dfsph.warm_start", "bool", True, "start the divergence solve from the previous step's stiffness"),
