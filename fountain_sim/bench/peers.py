@@ -11,6 +11,9 @@ For each run: wall seconds per simulated second, ms per step, mean time step, pa
 second, solver iterations per step, and the mean and worst over steps of the average density
 compression (mean over particles of max(rho/rho0 - 1, 0), taken at each step's density pass),
 then ours / theirs. Only the steps are timed (not scene set-up, compilation or volume-map builds).
+``--rounds N`` alternates the two sides N times per pair (ours, theirs, ours, ...) and reports each
+round's ratios and their median: the machines' speed drifts by up to 40 % within minutes, and a
+ratio of two runs far apart in time carries that drift.
 
 SPlisHSPlasH lives in a venv of its own (``launch_scripts/install_peers``, or ``--install``) and runs
 in a child process of it (``--worker``), with the system ``libGLdispatch.so.0`` preloaded (its
@@ -345,12 +348,32 @@ def table_row(r: dict) -> str:
             f"{r['compression_mean_pct']:.4f} | {r['compression_worst_pct']:.4f} | {r['load']:.1f} |")
 
 
-def ratios(ours: dict, theirs: dict, solver: str) -> str:
+RATIOS = (("wall per simulated second", "wall_per_sim_s"), ("particle-steps/s", "particle_steps_per_s"),
+          ("ms/step", "ms_per_step"))
+
+
+def ratio_values(ours: dict, theirs: dict) -> dict[str, float] | None:
+    """ours / theirs of each RATIOS quantity, None where a side did not run."""
     if "error" in ours or "error" in theirs:
+        return None
+    return {key: ours[key] / theirs[key] for _, key in RATIOS}
+
+
+def ratios(ours: dict, theirs: dict, solver: str) -> str:
+    values = ratio_values(ours, theirs)
+    if values is None:
         return f"{solver}: no ratio (a side did not run)"
-    return (f"{solver}: wall per simulated second ours/theirs = {ours['wall_per_sim_s'] / theirs['wall_per_sim_s']:.2f}, "
-            f"particle-steps/s ours/theirs = {ours['particle_steps_per_s'] / theirs['particle_steps_per_s']:.2f}, "
-            f"ms/step ours/theirs = {ours['ms_per_step'] / theirs['ms_per_step']:.2f}")
+    return f"{solver}: " + ", ".join(f"{name} ours/theirs = {values[key]:.2f}" for name, key in RATIOS)
+
+
+def round_summary(solver: str, rounds: list[dict | None]) -> str:
+    """Each round's ratios and their medians, for ``--rounds`` > 1."""
+    done = [r for r in rounds if r is not None]
+    if not done:
+        return f"{solver}: no ratio in any of {len(rounds)} rounds"
+    parts = [f"{name} ours/theirs " + " / ".join(f"{r[key]:.2f}" for r in done)
+             + f" (median {float(np.median([r[key] for r in done])):.2f})" for name, key in RATIOS]
+    return f"{solver} over {len(done)} of {len(rounds)} rounds: " + "; ".join(parts)
 
 
 def update_readme(name: str, lines: list[str], readme: Path = ROOT / "README.md") -> None:
@@ -376,6 +399,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seconds", type=float, default=1.0, help="simulated seconds (default 1.0)")
     parser.add_argument("--threads", type=int, default=2, help="threads of both sides (default 2)")
     parser.add_argument("--quick", action="store_true", help="a 10^3 block for 0.02 s (smoke test)")
+    parser.add_argument("--rounds", type=int, default=1, help="alternate the two sides this many times per "
+                        "pair and report each round's ratios and their median (default 1)")
     parser.add_argument("--install", action="store_true", help="install SPlisHSPlasH first (launch_scripts/install_peers)")
     parser.add_argument("--no-peer", action="store_true", help="our side only")
     parser.add_argument("--cfl", type=float, help="our DFSPH's time.cfl instead of 0.4 (SPlisHSPlasH keeps its "
@@ -408,31 +433,41 @@ def main(argv: list[str]) -> int:
         print(table_row(row), flush=True)
         return row
 
+    if args.rounds < 1:
+        parser.error("--rounds must be at least 1")
     for solver in args.solvers:
         scene = case_scene(solver if solver in SOLVERS else "wcsph", n_side)
         if args.cfl is not None and solver == "dfsph":
             scene = scene.with_overrides({"time.cfl": args.cfl})
-        load = os.getloadavg()[0]
-        if solver in SOLVERS:
+        per_round = []
+        for k in range(args.rounds):
+            tag = f" ({k + 1}/{args.rounds})" if args.rounds > 1 else ""
+            load = os.getloadavg()[0]
+            if solver in SOLVERS:
+                try:
+                    ours = record({"label": f"ours {solver}{tag}", "load": load,
+                                   **run_ours(scene, seconds, args.threads)})
+                except RuntimeError as e:  # the step guard paused the run
+                    ours = record({"label": f"ours {solver}{tag}", "error": str(e)})
+            else:
+                ours = record({"label": f"ours {solver}{tag}",
+                               "error": f"no {solver!r} solver (have: {', '.join(SOLVERS)})"})
+            if not have_peer:
+                continue
+            load = os.getloadavg()[0]
             try:
-                ours = record({"label": f"ours {solver}", "load": load, **run_ours(scene, seconds, args.threads)})
-            except RuntimeError as e:  # the step guard paused the run
-                ours = record({"label": f"ours {solver}", "error": str(e)})
-        else:
-            ours = record({"label": f"ours {solver}", "error": f"no {solver!r} solver (have: {', '.join(SOLVERS)})"})
-        if not have_peer:
-            continue
-        load = os.getloadavg()[0]
-        try:
-            peer = record({"label": f"SPlisHSPlasH {solver}", "load": load,
-                           **run_peer(scene, solver, seconds, args.threads)})
-            notes.append(f"SPlisHSPlasH {solver}: set-up and first step {peer['init_s']:.1f} s (untimed), "
-                         f"its own SimStep average {peer['simstep_ms']:.1f} ms")
-        except RuntimeError as e:
-            peer = record({"label": f"SPlisHSPlasH {solver}", "error": str(e)})
-        notes.append(ratios(ours, peer, solver))
-    for r in rows:
-        if "stages_ms" in r:
+                peer = record({"label": f"SPlisHSPlasH {solver}{tag}", "load": load,
+                               **run_peer(scene, solver, seconds, args.threads)})
+                notes.append(f"SPlisHSPlasH {solver}{tag}: set-up and first step {peer['init_s']:.1f} s (untimed), "
+                             f"its own SimStep average {peer['simstep_ms']:.1f} ms")
+            except RuntimeError as e:
+                peer = record({"label": f"SPlisHSPlasH {solver}{tag}", "error": str(e)})
+            notes.append(ratios(ours, peer, solver + tag))
+            per_round.append(ratio_values(ours, peer))
+        if args.rounds > 1 and have_peer:
+            notes.append(round_summary(solver, per_round))
+    for r in rows:  # with --rounds, the first round's stages stand for all
+        if "stages_ms" in r and (args.rounds == 1 or f"(1/{args.rounds})" in r["label"]):
             notes.append(f"{r['label']} stages, ms per step (per call for SPlisHSPlasH): "
                          + ", ".join(f"{k} {v:.1f}" for k, v in r["stages_ms"].items() if v >= 0.05))
     for note in notes:

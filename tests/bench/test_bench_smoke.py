@@ -33,6 +33,22 @@ def test_peers_quick_runs_both_solvers_on_both_sides():
         assert "SPlisHSPlasH: not installed" in text
 
 
+def test_peers_rounds_alternate_the_sides_and_report_the_median():
+    text = bench("peers", "--quick", "--threads", "1", "--solvers", "dfsph", "--rounds", "2")
+    assert re.search(rf"^\| ours dfsph \(1/2\) \| 1000 \| {NUMBER} \|", text, re.M), text
+    assert re.search(rf"^\| ours dfsph \(2/2\) \| 1000 \| {NUMBER} \|", text, re.M), text
+    if peers.peer_python().exists():
+        assert re.search(rf"^dfsph over 2 of 2 rounds: wall per simulated second ours/theirs {NUMBER} / {NUMBER} "
+                         rf"\(median {NUMBER}\)", text, re.M), text
+    # the summary itself, where a round had no peer run
+    ours = {"wall_per_sim_s": 2.0, "particle_steps_per_s": 4.0, "ms_per_step": 1.0}
+    line = peers.round_summary("dfsph", [peers.ratio_values(ours, {k: 2 * v for k, v in ours.items()}),
+                                         peers.ratio_values(ours, {"error": "no run"}),
+                                         peers.ratio_values(ours, {k: 4 * v for k, v in ours.items()})])
+    assert line.startswith("dfsph over 2 of 3 rounds: wall per simulated second ours/theirs 0.50 / 0.25 "
+                           "(median 0.38)"), line
+
+
 def test_peer_scene_is_our_case_turned_y_up():
     scene = peers.case_scene("dfsph", n_side=10)
     config = peers.splash_scene(scene, "dfsph", 0.02)
