@@ -7,8 +7,8 @@ constant-density solve on the predicted velocities; then the engine's integratio
 Both solves are Jacobi iterations that correct velocities directly and stop on a mean-error tolerance,
 after at least ``dfsph.min_iterations`` (constant density, default 2, SPlisHSPlasH's minIterations) and
 ``dfsph.min_divergence_iterations`` (default 2; SPlisHSPlasH's divergence solve runs at least 1, which
-here let the pressure of a tank at rest at 0.025 m drift to 0.25 of rho0 g H from hydrostatic, against
-0.06 with 2) iterations.
+here let the pressure of a tank at rest at 0.025 m drift from hydrostatic: an RMS error of 0.25 rho0 g H,
+against 0.06 with 2) iterations.
 
 Notation (normalised like SPlisHSPlasH): V_j = m_j / rho0 (fluid), V_b = psi_b / rho0 (Akinci wall
 particles, static), grad W_ij = grad_i W(x_i - x_j). With a velocity potential k the correction is
@@ -217,8 +217,8 @@ def _warm(previous, n, fraction, out):
 def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, density, rho0, dt,
             dt_last, divergence, factor, warm, warm_fraction, tolerance, min_iterations, max_iterations, vel, ksum, k):
     """Jacobi iterations on ``vel`` until the mean error (x dt for divergence) <= tolerance, at least
-    ``min_iterations`` and at most ``max_iterations``; returns (iterations, mean error) and leaves the accumulated k in ``ksum``. One
-    compiled loop: no interpreter work between sweeps. ``warm_fraction`` > 0 first applies that
+    ``min_iterations`` and at most ``max_iterations``; returns (iterations, mean error) and leaves the
+    accumulated k in ``ksum``. One compiled loop: no interpreter work between sweeps. ``warm_fraction`` > 0 first applies that
     fraction of ``warm`` (SPlisHSPlasH's warmstartPressureSolve, on every particle: see the module
     docstring).
 
