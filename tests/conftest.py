@@ -6,6 +6,9 @@
   domain (and never see each other's nodes), and the id is free again when the session ends.
 - ``spawn`` starts real processes (nodes, launch scripts) in their own process group with that
   environment, logs to a file, and stops them at teardown (SIGINT, then SIGKILL).
+- SIGINT is not ignored in this process: a suite started where it is (under ``nohup``, or as ``cmd &``
+  in a script) would hand the ignored SIGINT on to every process it spawns, and the launch script
+  (which cannot trap a signal ignored at its start) and ``rerun --save`` would not stop on it.
 """
 from __future__ import annotations
 
@@ -21,6 +24,9 @@ import pytest
 from fountain_sim.ros.domain import take_domain_id
 
 ROOT = Path(__file__).resolve().parent.parent
+
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
