@@ -410,6 +410,8 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.worker:
         return _worker(*args.worker)
+    if args.rounds < 1:
+        parser.error("--rounds must be at least 1")
     os.environ["OMP_NUM_THREADS"] = str(args.threads)
     if args.install:
         rc = subprocess.run([str(ROOT / "launch_scripts" / "install_peers")]).returncode
@@ -433,8 +435,6 @@ def main(argv: list[str]) -> int:
         print(table_row(row), flush=True)
         return row
 
-    if args.rounds < 1:
-        parser.error("--rounds must be at least 1")
     for solver in args.solvers:
         scene = case_scene(solver if solver in SOLVERS else "wcsph", n_side)
         if args.cfl is not None and solver == "dfsph":
