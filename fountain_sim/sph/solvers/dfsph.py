@@ -218,9 +218,9 @@ def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall
             dt_last, divergence, factor, warm, warm_fraction, tolerance, min_iterations, max_iterations, vel, ksum, k):
     """Jacobi iterations on ``vel`` until the mean error (x dt for divergence) <= tolerance, at least
     ``min_iterations`` and at most ``max_iterations``; returns (iterations, mean error) and leaves the
-    accumulated k in ``ksum``. One compiled loop: no interpreter work between sweeps. ``warm_fraction`` > 0 first applies that
-    fraction of ``warm`` (SPlisHSPlasH's warmstartPressureSolve, on every particle: see the module
-    docstring).
+    accumulated k in ``ksum``. One compiled loop: no interpreter work between sweeps. ``warm_fraction``
+    > 0 first applies that fraction of ``warm`` (SPlisHSPlasH's warmstartPressureSolve, on every
+    particle: see the module docstring).
 
     The constant-density solve counts the compression already there with weight min(1, 2 dt / dt_last):
     the velocity it takes is about compression x h / dt, so a step much shorter than the last one
