@@ -7,7 +7,8 @@ import pytest
 
 from fountain_sim.bench.peers import with_solver
 from fountain_sim.sph import Scene, Simulation
-from fountain_sim.sph.kernels import kernel_gradients
+from fountain_sim.sph.kernels import CUBIC, WENDLAND, kernel_grad_factor, kernel_gradients
+from fountain_sim.sph.pairs import FIXED_MAX, gradient_bound
 from fountain_sim.sph.solvers.dfsph import dfsph_correct
 
 
@@ -25,17 +26,19 @@ def tank():
 
 
 def test_cache_holds_volume_times_kernel_gradient_per_stored_pair(tank):
+    """The fluid rows in fixed point: each entry within half a unit of V_j grad W_ij, the unit no
+    coarser than the largest entry / FIXED_MAX; the neighbour as its offset in the sorted order."""
     sim, c, nl = tank, tank.solver.pairs, tank.neighbours
     a, b, n = sim.pool.arrays, sim.walls, sim.pool.n
     rho0, g = sim.values["fluid.rest_density"], np.asarray(sim.values["gravity"])
-    assert c.fluid.dtype == np.float32 and nl.wall_count[:n].sum() > 0
+    assert c.fluid.dtype == np.int16 and c.index.dtype == np.int16 and nl.wall_count[:n].sum() > 0
     for i in range(0, n, max(1, n // 40)):
         j = nl.nbr[i, :nl.count[i]]
         want = (a["mass"][j] / rho0)[:, None] * kernel_gradients(a["position"][i] - a["position"][j], sim.support,
                                                                     sim.kernel)
-        np.testing.assert_array_equal(c.index[i, :nl.count[i]], j)
-        got = c.fluid[i, :, :nl.count[i]].T
-        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
+        np.testing.assert_array_equal(i + c.index[i, :nl.count[i]], j)
+        got = c.gradients(i, nl.count[i])
+        assert np.abs(got - want).max() <= 0.5 * c.unit * (1 + 1e-9)
         np.testing.assert_allclose(c.fluid_sum[i], want.sum(axis=0), rtol=1e-6, atol=1e-4)
         bj = nl.wall_nbr[i, :nl.wall_count[i]]
         d = a["position"][i] - b.position[bj]
@@ -44,6 +47,61 @@ def test_cache_holds_volume_times_kernel_gradient_per_stored_pair(tank):
         np.testing.assert_allclose(c.wall_up[i, :nl.wall_count[i]], -(d @ g), rtol=1e-6, atol=1e-6)
         if len(bj):
             assert c.wall_up_min[i] == pytest.approx((-(d @ g)).min(), rel=1e-6)
+    volume = a["mass"][:n].max() / rho0
+    assert c.unit * FIXED_MAX == pytest.approx(volume * gradient_bound(sim.support, sim.kernel), rel=1e-12)
+
+
+@pytest.mark.parametrize("kind, q_peak", [(CUBIC, 1.0 / 3.0), (WENDLAND, 0.25)])
+def test_gradient_bound_is_the_kernels_steepest_slope_raised_a_little(kind, q_peak):
+    """No pair's entry can exceed the fixed-point range: the bound is at least the kernel's steepest
+    |dW/dr| (cubic spline at q = 1/3, Wendland C2 at q = 1/4) and at most 2 % above it."""
+    h = 0.06
+    r = q_peak * h
+    steepest = abs(kernel_grad_factor(r, h, kind)) * r
+    assert steepest <= gradient_bound(h, kind) <= 1.02 * steepest
+
+
+def test_pair_entries_of_equal_volumes_are_exact_opposites(tank):
+    """Rounding is odd, so i's entry for j and j's for i cancel to the bit: the sweeps' forces stay
+    pairwise equal and opposite (momentum)."""
+    c, nl, n = tank.solver.pairs, tank.neighbours, tank.pool.n
+    checked = 0
+    for i in range(0, n, max(1, n // 40)):
+        for k in range(nl.count[i]):
+            j = i + int(c.index[i, k])
+            back = np.flatnonzero(j + c.index[j, :nl.count[j]] == i)
+            assert back.size == 1
+            np.testing.assert_array_equal(c.fluid[j, :, back[0]], -c.fluid[i, :, k])
+            checked += 1
+    assert checked > 100
+
+
+def test_pairs_too_far_apart_for_the_narrow_index_get_a_wide_one():
+    """A step whose farthest pair lies more than NARROW_REACH apart in the sorted order is filled
+    again with an int32 index (an int16 one would wrap); the next step that fits narrows it back."""
+    from fountain_sim.sph import pairs
+
+    scene = with_solver(Scene.load("hydrostatic_tank"), "dfsph", {"fluid.spacing": 0.05})
+    sim = Simulation(scene)
+    sim.step()
+    sim.update_neighbours()
+    sim.compute_density()
+    c, nl, n = sim.solver.pairs, sim.neighbours, sim.pool.n
+    reach = c.farthest
+    assert 0 < reach <= pairs.NARROW_REACH and c.index.dtype == np.int16
+    before = pairs.NARROW_REACH
+    try:
+        pairs.NARROW_REACH = reach - 1
+        c.update(sim)
+        assert c.index.dtype == np.int32
+        for i in range(n):
+            np.testing.assert_array_equal(i + c.index[i, :nl.count[i]], nl.nbr[i, :nl.count[i]])
+    finally:
+        pairs.NARROW_REACH = before
+    c.update(sim)
+    assert c.index.dtype == np.int16
+    for i in range(n):
+        np.testing.assert_array_equal(i + c.index[i, :nl.count[i]], nl.nbr[i, :nl.count[i]])
 
 
 @pytest.mark.parametrize("lift", [0.0, 1e-5, 1e-3])
@@ -59,8 +117,8 @@ def test_dfsph_closed_form_wall_sum_equals_the_wall_loop(tank, lift):
     for low in (c.wall_up_min[:n], np.full(n, -np.inf)):  # the shortcut where it applies; the loop everywhere
         vel = np.zeros((n, 3))
         ks = ksum.copy()
-        dfsph_correct(n, c.index, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
-                      np.ascontiguousarray(low), ks, k, 1.0, lift, vel)
+        dfsph_correct(n, c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum,
+                      c.wall_up_sum, np.ascontiguousarray(low), ks, k, 1.0, lift, vel)
         np.testing.assert_allclose(ks, ksum + k)
         results.append(vel)
     assert np.abs(results[1]).max() > 0
@@ -97,8 +155,9 @@ def test_the_solve_residual_is_the_same_sum_at_any_thread_count():
         for threads in (1, 2, 2, 1, 2):
             numba.set_num_threads(threads)
             k_out = np.zeros(n)
-            totals.append(dfsph_errors(vel, a["density"], n, nl.nbr, nl.count, nl.wall_count, c.fluid, c.wall_sum,
-                                       1000.0, 1e-3, False, factor, ksum, 1.0, k_out, np.empty(RESIDUAL_BLOCKS)))
+            totals.append(dfsph_errors(vel, a["density"], n, c.index, nl.count, nl.wall_count, c.fluid, c.unit,
+                                       c.wall_sum, 1000.0, 1e-3, False, factor, ksum, 1.0, k_out,
+                                       np.empty(RESIDUAL_BLOCKS)))
     finally:
         numba.set_num_threads(before)
     assert totals[0] > 0.0 and len(set(totals)) == 1, totals

@@ -89,8 +89,8 @@ def dfsph_factors(n, fluid_sum, fluid_sq, wall_sum, out):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def dfsph_errors(vel, density, n, nbr, nbr_count, wnbr_count, fluid, wall_sum, rho0, dt, divergence, factor,
-                 ksum, weight, k_out, partial):
+def dfsph_errors(vel, density, n, offset, nbr_count, wnbr_count, fluid, unit, wall_sum, rho0, dt, divergence,
+                 factor, ksum, weight, k_out, partial):
     """One projected Jacobi update: the error e_i of particle i, its new total k_i = max(ksum_i + e_i / D_i, 0)
     and the change k_out_i = k_i - ksum_i to apply; returns the summed residual of this complementarity
     problem (|e_i| where particle i has pressure, max(e_i, 0) where it has none).
@@ -101,6 +101,7 @@ def dfsph_errors(vel, density, n, nbr, nbr_count, wnbr_count, fluid, wall_sum, r
     total, not the change, lets an iteration take back pressure that a warm start or an earlier
     iteration put in too much, as IISPH clamps its pressure (Ihmsen et al. 2014). The walls are static,
     so their part 2 sum_b V_b v_i.grad W_ib (mirrored, see the module docstring) is 2 v_i.wall_sum_i.
+    ``offset`` and ``fluid`` are a ``PairCache``'s rows (j = i + offset, V_j grad W_ij = unit fluid).
     ``partial`` is scratch of RESIDUAL_BLOCKS values (the residual's per-block sums)."""
     blocks = min(RESIDUAL_BLOCKS, max(n, 1))
     size = (n + blocks - 1) // blocks
@@ -108,11 +109,12 @@ def dfsph_errors(vel, density, n, nbr, nbr_count, wnbr_count, fluid, wall_sum, r
         part = 0.0
         for i in range(b * size, min(n, (b + 1) * size)):
             vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
-            rate = WALL_MIRROR * (vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2])
+            fluid_rate = 0.0
             for k in range(nbr_count[i]):
-                j = nbr[i, k]
-                rate += fluid[i, 0, k] * (vx - vel[j, 0]) + fluid[i, 1, k] * (vy - vel[j, 1]) + \
+                j = i + offset[i, k]
+                fluid_rate += fluid[i, 0, k] * (vx - vel[j, 0]) + fluid[i, 1, k] * (vy - vel[j, 1]) + \
                     fluid[i, 2, k] * (vz - vel[j, 2])
+            rate = unit * fluid_rate + WALL_MIRROR * (vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2])
             if divergence:
                 e = rate
                 if nbr_count[i] + wnbr_count[i] < MIN_DIVERGENCE_NEIGHBOURS:
@@ -140,8 +142,8 @@ def _wall_stiffness(k, lift):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def dfsph_correct(n, nbr, nbr_count, wnbr_count, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k,
-                  scale, lift, vel):
+def dfsph_correct(n, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min,
+                  ksum, k, scale, lift, vel):
     """Apply the change k to the totals ksum (and add it to them):
 
     v_i -= scale [sum_j V_j (k_i + k_j) grad W_ij + sum_b V_b ((K_i + K_b) - (K'_i + K'_b)) grad W_ib]
@@ -150,17 +152,21 @@ def dfsph_correct(n, nbr, nbr_count, wnbr_count, fluid, wall, wall_up, wall_sum,
     c = ``lift``). The symmetric fluid form conserves momentum between pairs. Where no wall value is
     cut at 0 (K + c min_b g.(x_b - x_i) >= 0 for both totals, the usual case below the surface) the
     wall sum is linear in K: [K > 0] (2 K wall_sum_i + c wall_up_sum_i); only other particles walk
-    their wall row. It reads k and its own ksum_i only, so it updates ksum in place."""
+    their wall row. It reads k and its own ksum_i only, so it updates ksum in place. ``offset``,
+    ``fluid`` and ``unit`` as in ``dfsph_errors``."""
     for i in prange(n):
         ki = k[i]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
         for kk in range(nbr_count[i]):
-            both = ki + k[nbr[i, kk]]
-            ax += fluid[i, 0, kk] * both
-            ay += fluid[i, 1, kk] * both
-            az += fluid[i, 2, kk] * both
+            both = ki + k[i + offset[i, kk]]
+            fx += fluid[i, 0, kk] * both
+            fy += fluid[i, 1, kk] * both
+            fz += fluid[i, 2, kk] * both
+        ax = unit * fx
+        ay = unit * fy
+        az = unit * fz
         if ki != 0.0 and wnbr_count[i] > 0:
             old = ksum[i]
             new = old + ki
@@ -214,7 +220,7 @@ def _warm(previous, n, fraction, out):
 
 
 @njit(cache=True)
-def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, density, rho0, dt,
+def _jacobi(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, density, rho0, dt,
             dt_last, divergence, factor, warm, warm_fraction, tolerance, min_iterations, max_iterations, vel, ksum, k):
     """Jacobi iterations on ``vel`` until the mean error (x dt for divergence) <= tolerance, at least
     ``min_iterations`` and at most ``max_iterations``; returns (iterations, mean error) and leaves the
@@ -231,23 +237,23 @@ def _jacobi(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall
     scale = 1.0 if divergence else 1.0 / dt
     # the hydrostatic wall extrapolation belongs to pressure, k = kappa dt^2 (none in the divergence solve)
     lift = 0.0 if divergence else dt * dt
-    unit = dt if divergence else 1.0
+    per_step = dt if divergence else 1.0  # the divergence error is a rate: x dt
     weight = min(1.0, 2.0 * dt / dt_last) if dt_last > 0.0 else 1.0
     ksum[:n] = 0.0
     partial = np.empty(RESIDUAL_BLOCKS)
     if warm_fraction > 0.0:
         _warm(warm, n, warm_fraction, k)
-        dfsph_correct(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k, scale,
-                      lift, vel)
+        dfsph_correct(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k,
+                      scale, lift, vel)
     iterations, error = 0, 0.0
     while iterations < max_iterations:
-        total = dfsph_errors(vel, density, n, nbr, cnt, wcnt, fluid, wall_sum, rho0, dt, divergence, factor, ksum,
-                             weight, k, partial)
-        error = total / n * unit
+        total = dfsph_errors(vel, density, n, offset, cnt, wcnt, fluid, unit, wall_sum, rho0, dt, divergence, factor,
+                             ksum, weight, k, partial)
+        error = total / n * per_step
         if error <= tolerance and iterations >= min_iterations:
             break
-        dfsph_correct(n, nbr, cnt, wcnt, fluid, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k, scale,
-                      lift, vel)
+        dfsph_correct(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k,
+                      scale, lift, vel)
         iterations += 1
     return iterations, error
 
@@ -294,7 +300,7 @@ class DFSPH(PressureSolver):
         self.divergence_error = 0.0
         self._capacity = 0
         #: V_j grad W_ij per neighbour pair of the current step
-        self.pairs = PairCache(np.float32)
+        self.pairs = PairCache()
 
     def _buffers(self) -> None:
         """Per-particle arrays: warm-start values as pool fields (they follow reorder and retire),
@@ -315,9 +321,9 @@ class DFSPH(PressureSolver):
         on = v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]
         fraction = self.WARM_START_FRACTION if divergence else self.WARM_START_FRACTION_DENSITY
         iterations, error = _jacobi(
-            sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
-            c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence, self.factor,
-            warm, fraction if on else 0.0, tolerance,
+            sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum,
+            c.wall_up_sum, c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence,
+            self.factor, warm, fraction if on else 0.0, tolerance,
             v["dfsph.min_divergence_iterations" if divergence else "dfsph.min_iterations"], v["dfsph.max_iterations"],
             vel, self.ksum, self.k)
         sim.count("divergence" if divergence else "pressure", iterations)  # stats()['calls']: iterations so far
