@@ -9,11 +9,12 @@ contiguous run of the row (``fluid[i, c, k]``), so a sweep streams them. The row
 the fullest row so far (about 30-40 here against the lists' 62 slots): a sweep then reads dense memory
 (measured 10-20 % faster per sweep than the lists' width on the 32k dam break).
 
-A sweep is bound by the bytes it streams (about 20 MB of rows on the 32k dam break, more than the
-caches keep between one solve and the next, so a step's first sweeps read them from memory), and so
-the fluid rows hold 8 bytes a pair, not 16: the neighbour as its offset in the sorted order and the
-gradient in 16-bit fixed point, one scale per step (the peer dam break's divergence solve about 20 %
-faster per step than with int32 indices and float32 gradients; docs/speed.md, ninth session):
+A step's first sweeps read the rows from memory, at about half the speed of the later ones (about
+20 MB of rows on the 32k dam break with 16 bytes a pair, more than the caches keep from the density
+pass to the solves), and so the fluid rows hold 8 bytes a pair: the neighbour as its offset in the
+sorted order and the gradient in 16-bit fixed point, one unit per step (the peer dam break's
+divergence solve about 20 % faster per step than with int32 indices and float32 gradients;
+docs/speed.md, ninth session):
 
     index[i, k]    = j - i,  j = nbr[i, k]   (int16; int32 for a step where a pair lies further apart)
     fluid[i, :, k] = round(V_j grad_i W(x_i - x_j) / unit),   V_j = m_j / rho0               [unit]
