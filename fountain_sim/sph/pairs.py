@@ -42,7 +42,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .kernels import FASTMATH, kernel_grad_factor
+from .kernels import FASTMATH, kernel_grad_factor, kernel_gradients
 
 #: wall_up_min of a particle without wall neighbours [m^2/s^2] (finite, any lift keeps it positive)
 NO_WALL = 1.0e30
@@ -57,8 +57,9 @@ _REACH_BLOCKS = 256
 def gradient_bound(h: float, kind: int) -> float:
     """max over r of |dW/dr| [1/m^4] for support h: the kernel's steepest slope, sampled finely and
     raised 1 % (the fill clamps to FIXED_MAX anyway)."""
-    r = np.linspace(0.0, h, 20001)[1:]
-    return 1.01 * max(abs(kernel_grad_factor(x, h, kind)) * x for x in r)
+    d = np.zeros((20000, 3))
+    d[:, 0] = np.linspace(0.0, h, 20001)[1:]
+    return 1.01 * float(np.abs(kernel_gradients(d, h, kind)[:, 0]).max())
 
 
 @njit(cache=True, inline="always")
