@@ -201,8 +201,9 @@ class Simulation:
         self.wall_collisions = 0
         self._planes, self._cylinders = wall_surfaces(scene.boundaries)
         # where the no-tunnelling guard stops a particle without pressure (boundary.collide): half a spacing
-        # off a wall for WCSPH, whose pressure follows density; DFSPH solves the compression away, and with
-        # the gap its tank profile and dam-break front stopped converging (tests/accuracy)
+        # off a wall for WCSPH, whose pressure follows density; none for DFSPH, which solves the compression
+        # away (with the gap: fewer steps at more iterations, a higher tank-profile error and a dam-break
+        # front closer to the experiment; docs/speed.md, ninth session)
         self._collision_gap = self.particle_radius if self.solver.sound_speed() > 0.0 else 0.0
         if self.uses_grid:
             reach = choose_reach(self.lo, self.hi, self.support, self.initial_count)
