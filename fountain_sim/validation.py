@@ -56,10 +56,11 @@ class RunConfig:
     kernel: str | None = None       # cubic | wendland
     stiffness: float | None = None  # [Pa], WCSPH only
     duration: float | None = None   # simulated seconds (case default when None)
+    wall_gap: float | None = None   # ``fluid.wall_gap``, in particle spacings
 
     def label(self) -> str:
         parts = [self.solver]
-        for key in ("spacing", "cfl", "kernel", "stiffness"):
+        for key in ("spacing", "cfl", "kernel", "stiffness", "wall_gap"):
             val = getattr(self, key)
             if val is not None:
                 parts.append(f"{key}={val:g}" if isinstance(val, float) else f"{key}={val}")
@@ -202,7 +203,8 @@ def set_cfl(data: dict, cfl: float) -> None:
 def scene_for(case: str, config: RunConfig | None = None) -> Scene:
     """The case's scene with the config's overrides, validated like any scene.
 
-    spacing, kernel: ``fluid.spacing``, ``fluid.kernel``. stiffness: ``fluid.stiffness`` (WCSPH).
+    spacing, kernel, wall_gap: ``fluid.spacing``, ``fluid.kernel``, ``fluid.wall_gap``. stiffness:
+    ``fluid.stiffness`` (WCSPH).
     cfl: ``set_cfl`` (``time.cfl``, and ``time.dt_max`` scaled with it).
     solver 'dfsph' drops the WCSPH-only settings and replaces artificial viscosity (keyed to a sound
     speed DFSPH does not have) by the Laplacian viscosity it amounts to,
@@ -216,6 +218,8 @@ def scene_for(case: str, config: RunConfig | None = None) -> Scene:
         fluid["spacing"] = float(c.spacing)
     if c.kernel is not None:
         fluid["kernel"] = c.kernel
+    if c.wall_gap is not None:
+        fluid["wall_gap"] = float(c.wall_gap)
     if c.stiffness is not None:
         if c.solver != "wcsph":
             raise ValueError("stiffness applies to solver 'wcsph' only")

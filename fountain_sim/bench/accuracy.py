@@ -1,10 +1,10 @@
 """``fountain_bench accuracy``: what accuracy costs in time.
 
-Sweeps solver x particle spacing x time-step factor (CFL) x kernel (and WCSPH stiffness) over the
-validation cases of ``fountain_sim.validation``, each run measured for its errors against the case's
-reference and for its cost. The full spacing series runs for each solver; the time-step factor,
-kernel and stiffness are varied one at a time around a base spacing (a full product would cost many
-times the 10-minute budget for little more insight). Writes to ``--out DIR``: ``accuracy.csv`` (every
+Sweeps solver x particle spacing x time-step factor (CFL) x kernel (and WCSPH stiffness, and the walls'
+no-tunnelling gap) over the validation cases of ``fountain_sim.validation``, each run measured for its
+errors against the case's reference and for its cost. The full spacing series runs for each solver; the
+time-step factor, kernel, stiffness and gap are varied one at a time around a base spacing (a full product
+would cost many times the 10-minute budget for little more insight). Writes to ``--out DIR``: ``accuracy.csv`` (every
 run), ``accuracy.md`` (table, convergence orders, reading) and ``accuracy.png`` (error against cost
 per case, Pareto front marked). ``--readme`` also puts the Markdown into README.md between the
 accuracy markers and the plot into docs/images/accuracy.png.
@@ -52,12 +52,14 @@ def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
             runs.append(("hydrostatic", RunConfig(solver, spacing=s, cfl=0.4)))
         runs += [("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=c)) for c in (0.2, 0.8)]
         runs.append(("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=0.4, kernel="wendland")))
+        runs.append(("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=0.4, wall_gap=0.0)))
     runs += [("hydrostatic", RunConfig("wcsph", spacing=base_tank, cfl=0.4, stiffness=b)) for b in (21250.0, 340000.0)]
     for solver in solvers:
         for k in (5, 10, 15, 20):
             runs.append(("dam_break", RunConfig(solver, spacing=DAM_A / k, cfl=0.4)))
         runs += [("dam_break", RunConfig(solver, spacing=base_dam, cfl=c)) for c in (0.2, 0.8)]
         runs.append(("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, kernel="wendland")))
+        runs.append(("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, wall_gap=0.0)))
     runs += [("dam_break", RunConfig("wcsph", spacing=base_dam, cfl=0.4, stiffness=b)) for b in (35000.0, 560000.0)]
     runs += [("jet", RunConfig("none", cfl=c)) for c in (0.1, 0.2, 0.4, 0.8)]
     for solver in solvers:
@@ -99,10 +101,10 @@ def run_sweep(runs, progress: bool = True) -> list:
 
 
 # ---------------------------------------------------------------------------------- outputs
-COLUMNS = ("case", "solver", "spacing", "cfl", "kernel", "stiffness", "density_error_mean", "density_error_max",
-           "pressure_profile_error", "front_rms_error", "apex_error", "mass_balance_error", "wall_per_sim_s",
-           "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations", "particles", "wall_s",
-           "simulated_s")
+COLUMNS = ("case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "density_error_mean",
+           "density_error_max", "pressure_profile_error", "front_rms_error", "apex_error", "mass_balance_error",
+           "wall_per_sim_s", "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations", "particles",
+           "wall_s", "simulated_s")
 
 
 def write_csv(results, path: Path) -> None:
@@ -187,7 +189,8 @@ def write_plot(results, path: Path) -> None:
 def _series(results, case: str, solver: str) -> list:
     """The spacing series of a case and solver (CFL 0.4, cubic kernel, default stiffness), coarse first."""
     rs = [r for r in results if r.case == case and r.config.solver == solver and r.config.cfl == 0.4
-          and r.config.kernel is None and r.config.stiffness is None and r.config.spacing is not None]
+          and r.config.kernel is None and r.config.stiffness is None and r.config.wall_gap is None
+          and r.config.spacing is not None]
     return sorted(rs, key=lambda r: -r.config.spacing)
 
 
@@ -222,6 +225,26 @@ def _orders(results) -> list[str]:
             errs = ", ".join(f"{_fmt(c)} @ {s:.3g} m" for s, c in changes)
             lines.append(f"| dam_break | front change to the next finer run [a] | {solver} | {_fmt(order)} | {errs} |")
     return lines
+
+
+def _wall_gap_prices(results) -> list[str]:
+    """Each run at ``wall_gap`` 0 against the run at the same spacing and CFL with the default gap."""
+    keys = {"hydrostatic": ("pressure_profile_error", "tank p-profile error"),
+            "dam_break": ("front_rms_error", "dam-break front RMS")}
+    out = []
+    for r in results:
+        if r.config.wall_gap != 0.0 or r.case not in keys:
+            continue
+        base = [b for b in results if b.case == r.case and b.config.solver == r.config.solver
+                and b.config.spacing == r.config.spacing and b.config.cfl == r.config.cfl
+                and b.config.kernel is None and b.config.stiffness is None and b.config.wall_gap is None]
+        if base:
+            b = base[0]
+            key, what = keys[r.case]
+            out.append(f"{r.config.solver.upper()} {what} {b.errors[key]:.3g} with the gap against {r.errors[key]:.3g} "
+                       f"without, at {b.wall_per_sim_s:.3g} against {r.wall_per_sim_s:.3g} s/s and {b.steps} "
+                       f"against {r.steps} steps (spacing {r.config.spacing:g} m)")
+    return out
 
 
 def _reading(results) -> list[str]:
@@ -269,6 +292,10 @@ def _reading(results) -> list[str]:
                          f"(order {model:.2g}); the change between refinements {shrinks(numeric)} "
                          f"(order {numeric:.2g}).")
         out.append(text)
+    gap = _wall_gap_prices(results)
+    if gap:
+        out.append("- The no-tunnelling guard's gap (`fluid.wall_gap`, default 0.5 spacing; 0 stops a particle on "
+                   "the wall surface): " + "; ".join(gap) + ".")
     jet = [r for r in results if r.case == "jet"]
     if jet:
         rs = sorted(jet, key=lambda r: r.config.cfl or 0)
@@ -307,15 +334,15 @@ def markdown(results, command: str, seconds: float) -> str:
                   "series at CFL 0.4):", "", "| case | error | solver | order | errors |",
                   "| --- | --- | --- | --- | --- |"] + orders
     lines += ["", "<details><summary>Every run</summary>", "",
-              "| case | solver | spacing | cfl | kernel | stiffness | density err mean | density err max | "
+              "| case | solver | spacing | cfl | kernel | stiffness | wall gap | density err mean | density err max | "
               "p-profile err | front RMS [a] | apex err | s/s | ms/step | particle-steps/s | steps | iterations |",
-              "| " + " | ".join(["---"] * 16) + " |"]
+              "| " + " | ".join(["---"] * 17) + " |"]
     for r in results:
         row = r.row()
         lines.append("| " + " | ".join(_fmt(row.get(k)) for k in (
-            "case", "solver", "spacing", "cfl", "kernel", "stiffness", "density_error_mean", "density_error_max",
-            "pressure_profile_error", "front_rms_error", "apex_error", "wall_per_sim_s", "ms_per_step",
-            "particle_steps_per_s", "steps", "solver_iterations")) + " |")
+            "case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "density_error_mean",
+            "density_error_max", "pressure_profile_error", "front_rms_error", "apex_error", "wall_per_sim_s",
+            "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations")) + " |")
     lines += ["", "</details>"]
     return "\n".join(lines) + "\n"
 

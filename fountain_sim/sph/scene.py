@@ -42,6 +42,10 @@ CORE_SETTINGS = (
     Setting("fluid.kernel", "str", "cubic", "smoothing kernel", choices=tuple(KERNELS), live=False),
     Setting("fluid.support_factor", "float", 2.0, "kernel support radius in particle spacings",
             minimum=1.2, maximum=4.0, live=False),
+    Setting("fluid.wall_gap", "float", 0.5,
+            "how far off a wall surface the no-tunnelling guard stops a particle without pressure, in "
+            "particle spacings (the centre of fluid resting on a wall sits half a spacing off it)",
+            minimum=0.0, maximum=1.0),
     Setting("particles.max_count", "int", 20000, "most particles alive at once (the pool size)",
             minimum=1, maximum=50_000_000),
     Setting("particles.lifetime", "float", 5.0, "age at which an emitted particle is recycled", unit="s",

@@ -200,11 +200,6 @@ class Simulation:
         self.neighbours = None
         self.wall_collisions = 0
         self._planes, self._cylinders = wall_surfaces(scene.boundaries)
-        # where the no-tunnelling guard stops a particle without pressure (boundary.collide): half a spacing
-        # off a wall for WCSPH, whose pressure follows density; none for DFSPH, which solves the compression
-        # away (with the gap: fewer steps at more iterations, a higher tank-profile error and a dam-break
-        # front closer to the experiment; docs/speed.md, ninth session)
-        self._collision_gap = self.particle_radius if self.solver.sound_speed() > 0.0 else 0.0
         if self.uses_grid:
             reach = choose_reach(self.lo, self.hi, self.support, self.initial_count)
             self.grid = UniformGrid(self.lo, self.hi, self.support / reach, capacity, reach)
@@ -331,8 +326,9 @@ class Simulation:
                 effect.after_integration(dt)
             a = self.pool.arrays
             if self._planes.shape[0] or self._cylinders.shape[0]:
+                gap = self.values["fluid.wall_gap"] * self.spacing  # [m]
                 self.wall_collisions += collide(a["position"], a["velocity"], self.pool.n, dt, self._planes,
-                                                self._cylinders, a["pressure"], self._collision_gap)
+                                                self._cylinders, a["pressure"], gap)
             self.clamp_count += clamp_to_domain(a["position"], a["velocity"], self.pool.n, self.lo, self.hi)
 
     def emit(self, dt: float) -> None:

@@ -65,3 +65,25 @@ def test_guard_stops_a_particle_without_pressure_half_a_spacing_off(pressure, st
     assert count == (2 if pressure == 0.0 else 1)
     assert p[0, 2] == (0.01 if pressure == 0.0 else 0.005) and p[1, 2] == pytest.approx(stop, abs=2e-6)
     assert v[1, 2] == 0.0 and (v[0, 2] == 0.0) == (pressure == 0.0)
+
+
+@pytest.mark.parametrize("solver", ["wcsph", "dfsph"])
+@pytest.mark.parametrize("gap", [0.0, 0.5])
+def test_a_dropped_particle_rests_fluid_wall_gap_spacings_off_the_floor(solver, gap):
+    """``fluid.wall_gap`` reaches the guard for either solver: a lone particle (no pressure) dropped
+    into the tank comes to rest that many spacings above the floor, and a live ``sim.set`` of it
+    applies from the next step on."""
+    sim = Simulation(Scene.from_dict({
+        "name": "drop", "solver": solver, "effects": ["gravity"],
+        "domain": {"min": [-0.05, -0.05, -0.05], "max": [0.35, 0.35, 0.5]},
+        "fluid": {"spacing": 0.02, "wall_gap": gap}, "boundaries": [{"type": "box", "min": [0, 0, 0],
+                                                                      "max": [0.3, 0.3, 0.45]}],
+        "fluid_blocks": [{"type": "box", "min": [0.14, 0.14, 0.2], "max": [0.16, 0.16, 0.22]}]}))
+    assert sim.pool.n == 1
+    sim.advance(0.5)
+    position = sim.pool.arrays["position"]
+    assert position[0, 2] == pytest.approx(gap * sim.spacing, abs=1e-5)
+    sim.set("fluid.wall_gap", 1.0)
+    position[0, 2] = 0.1  # lift it: it falls again and stops at the new gap
+    sim.advance(0.5)
+    assert sim.pool.arrays["position"][0, 2] == pytest.approx(sim.spacing, abs=1e-5)
