@@ -37,7 +37,10 @@ divergence solve would glue them).
 
 The iteration is projected: the total k_i stays >= 0 (no pressure pulls a free surface together) and
 an iteration may take back pressure an earlier one or the warm start put in, as IISPH clamps its
-pressure (Ihmsen et al. 2014); relaxation 0.5 as in IISPH keeps the Jacobi sweep from overshooting.
+pressure (Ihmsen et al. 2014); a relaxation below 1 keeps the Jacobi sweep from overshooting (IISPH's
+0.5; here 0.6: the peer dam break's constant-density solve 6.3 -> 5.2 iterations at 1 thread at a lower
+mean compression, 0.0488 -> 0.0481 %, the tank's profile as before; 0.65 4.9 iterations, but 0.7 blew
+the dam break up, so 0.6 keeps a margin; docs/speed.md, tenth session).
 The stopping error is that problem's residual: |e_i| where particle i has pressure, max(e_i, 0) where
 it has none.
 
@@ -68,8 +71,8 @@ from .base import PressureSolver
 MIN_DIVERGENCE_NEIGHBOURS = 20
 #: d(k_i + k_b)/dk_i of a wall pair (the mirrored wall value), and so the weight of the wall term in the errors
 WALL_MIRROR = 2.0
-#: Jacobi relaxation (IISPH's omega)
-RELAXATION = 0.5
+#: Jacobi relaxation (IISPH's omega; IISPH's 0.5 took a fifth more iterations, 0.7 diverged: module docstring)
+RELAXATION = 0.6
 #: blocks of particles whose residuals are summed apart, then in block order: the same sum at any thread
 #: count and on any threading layer (a prange reduction's order follows TBB's dynamic scheduling, so two
 #: identical runs could stop their solves after different iteration counts)
