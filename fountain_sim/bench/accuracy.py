@@ -186,11 +186,15 @@ def write_plot(results, path: Path) -> None:
     plt.close(fig)
 
 
+def _at_defaults(config) -> bool:
+    """Whether a run keeps the case's kernel, stiffness and wall gap (the knobs varied one at a time)."""
+    return config.kernel is None and config.stiffness is None and config.wall_gap is None
+
+
 def _series(results, case: str, solver: str) -> list:
     """The spacing series of a case and solver (CFL 0.4, cubic kernel, default stiffness), coarse first."""
     rs = [r for r in results if r.case == case and r.config.solver == solver and r.config.cfl == 0.4
-          and r.config.kernel is None and r.config.stiffness is None and r.config.wall_gap is None
-          and r.config.spacing is not None]
+          and _at_defaults(r.config) and r.config.spacing is not None]
     return sorted(rs, key=lambda r: -r.config.spacing)
 
 
@@ -236,8 +240,7 @@ def _wall_gap_prices(results) -> list[str]:
         if r.config.wall_gap != 0.0 or r.case not in keys:
             continue
         base = [b for b in results if b.case == r.case and b.config.solver == r.config.solver
-                and b.config.spacing == r.config.spacing and b.config.cfl == r.config.cfl
-                and b.config.kernel is None and b.config.stiffness is None and b.config.wall_gap is None]
+                and b.config.spacing == r.config.spacing and b.config.cfl == r.config.cfl and _at_defaults(b.config)]
         if base:
             b = base[0]
             key, what = keys[r.case]
