@@ -4,8 +4,10 @@
 One step, in SPlisHSPlasH's ``TimeStepDFSPH`` order: neighbours and density; the factors D_i; the
 divergence-free solve on the current velocities; the non-pressure effects; the time step; the
 constant-density solve on the predicted velocities; then the engine's integration, walls and emission.
-Both solves are Jacobi iterations that correct velocities directly and stop on a mean-error tolerance,
-after at least ``dfsph.min_iterations`` (constant density, default 2, SPlisHSPlasH's minIterations) and
+Both solves are iterations that correct velocities directly and stop on a mean-error tolerance: the
+constant-density one by Gauss-Seidel sweeps (``dfsph.sweep``, below), the divergence one by Jacobi
+iterations as SPlisHSPlasH does both (``dfsph.divergence_sweep``); after at least
+``dfsph.min_iterations`` (constant density, default 2, SPlisHSPlasH's minIterations) and
 ``dfsph.min_divergence_iterations`` (default 2; SPlisHSPlasH's divergence solve runs at least 1, which
 here let the pressure of a tank at rest at 0.025 m drift from hydrostatic: an RMS error of 0.25 rho0 g H,
 against 0.06 with 2) iterations.
@@ -44,6 +46,19 @@ the dam break up, so 0.6 keeps a margin; docs/speed.md, tenth session).
 The stopping error is that problem's residual: |e_i| where particle i has pressure, max(e_i, 0) where
 it has none.
 
+Gauss-Seidel (``dfsph_sweep``): particle by particle, the error from the velocities as they are, the
+same projected k_i = max(ksum_i + e_i / D_i, 0) unrelaxed, and its change applied at once to v_i and,
+opposite, to its neighbours' v_j. D_i is the error operator's diagonal, so an update cancels its own
+particle's error exactly and takes kinetic energy out (by e_i^2 / 2 D_i): a projection, stable without
+relaxation. Threads sweep slabs of the grid a support radius thick in three phases (``sweep_plan``):
+slabs of one phase share no neighbourhood, so the result is the one-thread one. On the peer dam break the
+constant-density solve took 2.2 sweeps a step against 4.9 Jacobi iterations, at a lower mean compression
+(0.033 against 0.047 %), and the pressure stage 10.9 -> 7.6 ms a step at 2 threads; a sweep (scattering to
+the neighbours) costs about 1.3 Jacobi iterations, so the divergence solve, which stops at its two
+least iterations, stays Jacobi (its stage 5.8 ms against 7.4 with sweeps; docs/speed.md, eleventh
+session). One least sweep (``dfsph.min_iterations`` 1) left the tank at rest moving and its pressure
+profile off hydrostatic (the accuracy and stability tests fail).
+
 Warm start (2017 sec. 4.4): the divergence solve starts from half of last step's k, the
 constant-density one from 0.6 of it, on every particle. SPlisHSPlasH applies it only where a particle
 is compressing now, which costs an error pass per solve to find out; here the projected iterations take
@@ -59,6 +74,7 @@ added energy to the frictionless one (docs/speed.md).
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -195,6 +211,174 @@ def dfsph_correct(n, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, 
         vel[i, 2] -= scale * az
 
 
+#: the ways an iteration updates the particles (``dfsph.sweep``, ``dfsph.divergence_sweep``)
+SWEEPS = ("gauss_seidel", "jacobi")
+#: the slab axes of a Gauss-Seidel sweep (``sweep_plan``)
+SWEEP_Z, SWEEP_Y = 0, 1
+#: the workers ``sweep_plan`` balances its slabs for, whatever numba's thread count: the sweep order,
+#: and so the result, is then the same on any thread count
+PLAN_WORKERS = 2
+
+
+@njit(cache=True)
+def sweep_plan(cell, n, dims, thick):
+    """The slabs of a Gauss-Seidel sweep: slabs of ``thick`` cell layers in z, or rows in y through
+    all layers, whichever shares the particles out better between PLAN_WORKERS threads over three
+    phases (slab s in phase s mod 3). With ``thick`` cells at least a support radius h, two slabs of one
+    phase lie two slabs (>= 2 h) apart, so no particle is a neighbour of both: threads sweep them at
+    once without touching one velocity. Returns (starts, ends, first, slabs): slab s is the sorted
+    particle runs r in first[s]..first[s+1]-1, each starts[r]..ends[r]-1, in ascending order (its
+    layers bottom up). One pass over the sorted particles that divides only where the cell changes."""
+    plane = dims[0] * dims[1]
+    nz = (dims[2] + thick - 1) // thick
+    ny = (dims[1] + thick - 1) // thick
+    in_z = np.zeros(nz, dtype=np.int64)
+    in_y = np.zeros(ny, dtype=np.int64)
+    prev = -1
+    sz = 0
+    sy = 0
+    for i in range(n):
+        c = cell[i]
+        if c != prev:
+            prev = c
+            sz = c // plane // thick
+            sy = (c // dims[0]) % dims[1] // thick
+        in_z[sz] += 1
+        in_y[sy] += 1
+    cost = np.zeros(2, dtype=np.int64)
+    load = np.zeros(PLAN_WORKERS, dtype=np.int64)
+    for axis in range(2):
+        counts = in_z if axis == SWEEP_Z else in_y
+        for phase in range(3):
+            load[:] = 0
+            for s in range(phase, counts.size, 3):
+                load[(s // 3) % PLAN_WORKERS] += counts[s]
+            cost[axis] += load.max()
+    axis = SWEEP_Y if cost[SWEEP_Y] < cost[SWEEP_Z] else SWEEP_Z
+    slabs = ny if axis == SWEEP_Y else nz
+    # the runs of equal slab in sorted order (one per slab in z; one per layer and slab in y)
+    starts = np.empty(max(n, 1), dtype=np.int64)
+    ends = np.empty(max(n, 1), dtype=np.int64)
+    slab_of = np.empty(max(n, 1), dtype=np.int64)
+    runs = 0
+    prev = -1
+    cur = -1
+    for i in range(n):
+        c = cell[i]
+        if c != prev:
+            prev = c
+            s = c // plane // thick if axis == SWEEP_Z else (c // dims[0]) % dims[1] // thick
+            if s != cur:
+                if runs > 0:
+                    ends[runs - 1] = i
+                starts[runs] = i
+                slab_of[runs] = s
+                runs += 1
+                cur = s
+    if runs > 0:
+        ends[runs - 1] = n
+    # the runs by slab, in sorted order within a slab (a counting sort)
+    first = np.zeros(slabs + 1, dtype=np.int64)
+    for r in range(runs):
+        first[slab_of[r] + 1] += 1
+    for s in range(slabs):
+        first[s + 1] += first[s]
+    fill = first[:-1].copy()
+    out_starts = np.empty(max(runs, 1), dtype=np.int64)
+    out_ends = np.empty(max(runs, 1), dtype=np.int64)
+    for r in range(runs):
+        q = fill[slab_of[r]]
+        out_starts[q] = starts[r]
+        out_ends[q] = ends[r]
+        fill[slab_of[r]] = q + 1
+    return out_starts, out_ends, first, slabs
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min,
+               density, rho0, dt, divergence, factor, weight, mass, inv_mass, scale, lift, vel, ksum):
+    """Particle i's Gauss-Seidel update: its error e_i from the velocities as they are now, its new
+    total k_i = max(ksum_i + e_i / D_i, 0), and the change applied at once to v_i and to its
+    neighbours' v_j (the terms of ``dfsph_correct``'s sum that hold k_i). e_i / D_i cancels i's own
+    error exactly (D_i is the error operator's diagonal), so each update is a projection."""
+    vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+    fluid_rate = 0.0
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    for k in range(nbr_count[i]):
+        j = i + offset[i, k]
+        f0 = fluid[i, 0, k]
+        f1 = fluid[i, 1, k]
+        f2 = fluid[i, 2, k]
+        fluid_rate += f0 * (vx - vel[j, 0]) + f1 * (vy - vel[j, 1]) + f2 * (vz - vel[j, 2])
+        sx += f0
+        sy += f1
+        sz += f2
+    rate = unit * fluid_rate + WALL_MIRROR * (vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2])
+    old = ksum[i]
+    if divergence:
+        if nbr_count[i] + wnbr_count[i] < MIN_DIVERGENCE_NEIGHBOURS:
+            new = 0.0
+        else:
+            new = max(old + rate * factor[i], 0.0)
+    else:
+        new = max(old + (weight * (density[i] / rho0 - 1.0) + dt * rate) * factor[i], 0.0)
+    dk = new - old
+    if dk == 0.0:
+        return
+    c = scale * dk * unit
+    ax = c * sx
+    ay = c * sy
+    az = c * sz
+    # V_i grad W_ji = -(m_i / m_j) V_j grad W_ij: the pair's two terms stay opposite (momentum)
+    ci = c * mass[i]
+    for k in range(nbr_count[i]):
+        j = i + offset[i, k]
+        r = ci * inv_mass[j]
+        vel[j, 0] += r * fluid[i, 0, k]
+        vel[j, 1] += r * fluid[i, 1, k]
+        vel[j, 2] += r * fluid[i, 2, k]
+    if wnbr_count[i] > 0:
+        low = lift * wall_up_min[i]
+        if (old <= 0.0 or old + low >= 0.0) and (new <= 0.0 or new + low >= 0.0):
+            on_new = 1.0 if new > 0.0 else 0.0
+            on_old = 1.0 if old > 0.0 else 0.0
+            c2 = 2.0 * (on_new * new - on_old * old)
+            cu = lift * (on_new - on_old)
+            ax += scale * (c2 * wall_sum[i, 0] + cu * wall_up_sum[i, 0])
+            ay += scale * (c2 * wall_sum[i, 1] + cu * wall_up_sum[i, 1])
+            az += scale * (c2 * wall_sum[i, 2] + cu * wall_up_sum[i, 2])
+        else:
+            for kk in range(wnbr_count[i]):
+                up = lift * wall_up[i, kk]
+                both = scale * (_wall_stiffness(new, up) - _wall_stiffness(old, up))
+                ax += wall[i, 0, kk] * both
+                ay += wall[i, 1, kk] * both
+                az += wall[i, 2, kk] * both
+    ksum[i] = new
+    vel[i, 0] -= ax
+    vel[i, 1] -= ay
+    vel[i, 2] -= az
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def dfsph_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up,
+                wall_sum, wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass, scale,
+                lift, vel, ksum):
+    """One projected Gauss-Seidel sweep over ``sweep_plan``'s slabs: three phases, each of the
+    ``workers`` threads taking every workers-th slab of a phase, a slab's particles in sorted order.
+    Slabs of a phase share no particle's neighbourhood, so the result is the one-thread result."""
+    for phase in range(3):
+        for w in prange(workers):
+            for s in range(phase + 3 * w, slabs, 3 * workers):
+                for r in range(first[s], first[s + 1]):
+                    for i in range(starts[r], ends[r]):
+                        _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum,
+                                   wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass,
+                                   inv_mass, scale, lift, vel, ksum)
+
+
 @njit(cache=True, parallel=True)
 def _predict(vel, acc, n, dt, out):
     """out = v + dt a: the velocity after the non-pressure effects."""
@@ -261,6 +445,38 @@ def _jacobi(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_
     return iterations, error
 
 
+@njit(cache=True)
+def _gauss_seidel(starts, ends, first, slabs, workers, n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum,
+                  wall_up_sum, wall_up_min, density, rho0, dt, dt_last, divergence, factor, mass, inv_mass, warm,
+                  warm_fraction, tolerance, min_iterations, max_iterations, vel, ksum, k):
+    """``_jacobi``'s solve with Gauss-Seidel sweeps (``dfsph_sweep``) for its iterations: the same
+    warm start, the same residual (an error pass, ``dfsph_errors``, from the second sweep it may stop
+    at on), the same tolerance and weight. Returns (sweeps, mean error)."""
+    scale = 1.0 if divergence else 1.0 / dt
+    lift = 0.0 if divergence else dt * dt
+    per_step = dt if divergence else 1.0
+    weight = min(1.0, 2.0 * dt / dt_last) if dt_last > 0.0 else 1.0
+    ksum[:n] = 0.0
+    partial = np.empty(RESIDUAL_BLOCKS)
+    if warm_fraction > 0.0:
+        _warm(warm, n, warm_fraction, k)
+        dfsph_correct(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k,
+                      scale, lift, vel)
+    iterations, error = 0, 0.0
+    while True:
+        if iterations >= min_iterations or iterations >= max_iterations:
+            total = dfsph_errors(vel, density, n, offset, cnt, wcnt, fluid, unit, wall_sum, rho0, dt, divergence,
+                                 factor, ksum, weight, k, partial)
+            error = total / n * per_step
+            if (error <= tolerance and iterations >= min_iterations) or iterations >= max_iterations:
+                break
+        dfsph_sweep(starts, ends, first, slabs, workers, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum,
+                    wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass, scale, lift,
+                    vel, ksum)
+        iterations += 1
+    return iterations, error
+
+
 class DFSPH(PressureSolver):
     """Constant-density and divergence-free solves around the effects (SPlisHSPlasH's TimeStepDFSPH)."""
 
@@ -271,9 +487,17 @@ class DFSPH(PressureSolver):
                 "(fraction of rho0: 0.001 = 0.1 %)", minimum=1e-7, maximum=0.5),
         Setting("dfsph.divergence_tolerance", "float", 0.01,
                 "stop the divergence solve when mean(D rho/Dt / rho0) * dt is below this", minimum=1e-7, maximum=1.0),
+        Setting("dfsph.sweep", "str", "gauss_seidel",
+                "how an iteration of the constant-density solve updates the particles: gauss_seidel (each "
+                "particle's correction applied at once, slabs of the grid swept in parallel: fewer iterations) "
+                "or jacobi (all from the same velocities, relaxed: SPlisHSPlasH's)", choices=SWEEPS),
+        Setting("dfsph.divergence_sweep", "str", "jacobi",
+                "the same for the divergence solve (jacobi: at its usual two iterations a Gauss-Seidel sweep "
+                "costs more than it saves; docs/speed.md, eleventh session)", choices=SWEEPS),
         Setting("dfsph.max_iterations", "int", 100, "iteration cap of each solve", minimum=1, maximum=10000),
         Setting("dfsph.min_iterations", "int", 2,
-                "least iterations of the constant-density solve, whatever its error (SPlisHSPlasH's minIterations)",
+                "least iterations of the constant-density solve, whatever its error (SPlisHSPlasH's minIterations; "
+                "one Gauss-Seidel sweep left a tank at rest off hydrostatic: docs/speed.md, eleventh session)",
                 minimum=0, maximum=10000),
         Setting("dfsph.min_divergence_iterations", "int", 2,
                 "least iterations of the divergence solve (SPlisHSPlasH's is 1: faster, but here the pressure of "
@@ -317,17 +541,28 @@ class DFSPH(PressureSolver):
             self.k = np.zeros(pool.capacity)
             self.ksum = np.zeros(pool.capacity)
             self.vstar = np.zeros((pool.capacity, 3))
+            self.inv_mass = np.zeros(pool.capacity)
 
     def _solve(self, vel, dt: float, divergence: bool, warm: np.ndarray, tolerance: float) -> tuple[int, float]:
         """Jacobi iterations on ``vel`` (see ``_jacobi``) over this step's ``PairCache``."""
         sim, v, c, nl = self.sim, self.sim.values, self.pairs, self.sim.neighbours
         on = v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]
         fraction = self.WARM_START_FRACTION if divergence else self.WARM_START_FRACTION_DENSITY
+        least = v["dfsph.min_divergence_iterations" if divergence else "dfsph.min_iterations"]
+        if v["dfsph.divergence_sweep" if divergence else "dfsph.sweep"] == "gauss_seidel":
+            starts, ends, first, slabs = self.plan
+            iterations, error = _gauss_seidel(
+                starts, ends, first, slabs, numba.get_num_threads(), sim.pool.n, c.index, nl.count, nl.wall_count,
+                c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum, c.wall_up_min,
+                sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence, self.factor,
+                sim.pool.arrays["mass"], self.inv_mass, warm, fraction if on else 0.0, tolerance, least, v["dfsph.max_iterations"],
+                vel, self.ksum, self.k)
+            sim.count("divergence" if divergence else "pressure", iterations)
+            return iterations, error
         iterations, error = _jacobi(
             sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum,
             c.wall_up_sum, c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence,
-            self.factor, warm, fraction if on else 0.0, tolerance,
-            v["dfsph.min_divergence_iterations" if divergence else "dfsph.min_iterations"], v["dfsph.max_iterations"],
+            self.factor, warm, fraction if on else 0.0, tolerance, least, v["dfsph.max_iterations"],
             vel, self.ksum, self.k)
         sim.count("divergence" if divergence else "pressure", iterations)  # stats()['calls']: iterations so far
         return iterations, error
@@ -360,6 +595,9 @@ class DFSPH(PressureSolver):
             self.pairs.update(sim)
             c = self.pairs
             dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, self.factor)
+            if "gauss_seidel" in (v["dfsph.sweep"], v["dfsph.divergence_sweep"]):
+                self.plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+                np.divide(1.0, a["mass"][:n], out=self.inv_mass[:n])
         with sim.timed("divergence"):
             if v["dfsph.divergence_solve"]:
                 dt_prev = sim.dt if sim.dt > 0.0 else v["time.dt_max"]

@@ -1,0 +1,139 @@
+"""DFSPH's Gauss-Seidel sweep (``dfsph.sweep: gauss_seidel``): its slab plan, its thread independence,
+and that each update is the projection it claims to be."""
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pytest
+
+from fountain_sim.bench.peers import case_scene
+from fountain_sim.sph import Simulation
+from fountain_sim.sph.solvers.dfsph import (RESIDUAL_BLOCKS, dfsph_errors, dfsph_factors, dfsph_sweep,
+                                            sweep_plan)
+
+
+def _prepared(seconds: float = 0.25, n_side: int = 16):
+    """The peer dam break (4,096 particles) after ``seconds``, its pair cache and factors filled."""
+    sim = Simulation(case_scene("dfsph", n_side))
+    sim.advance(seconds)
+    sim.update_neighbours()
+    sim.compute_density()
+    solver = sim.solver
+    solver._buffers()
+    solver.pairs.update(sim)
+    c, n = solver.pairs, sim.pool.n
+    dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, solver.factor)
+    return sim
+
+
+def _slab_of(sim, plan) -> np.ndarray:
+    starts, ends, first, slabs = plan
+    slab = np.full(sim.pool.n, -1)
+    for s in range(slabs):
+        for r in range(first[s], first[s + 1]):
+            assert (slab[starts[r]:ends[r]] == -1).all(), "a particle in two runs"
+            slab[starts[r]:ends[r]] = s
+    return slab
+
+
+@pytest.mark.parametrize("seconds", [0.0, 0.6])
+def test_the_sweep_plan_covers_every_particle_once_and_neighbours_lie_in_adjacent_slabs(seconds):
+    """Every particle is in exactly one slab, and every neighbour pair lies in one slab or two adjacent
+    ones: two slabs of a phase (three apart) then share no neighbourhood, which is what lets threads
+    sweep them at once. At 0 s the block stands tall (z slabs), at 0.6 s it has spread (y slabs)."""
+    sim = _prepared(seconds)
+    plan = sweep_plan(sim.grid.cell, sim.pool.n, sim.grid.dims, sim.grid.reach)
+    slab = _slab_of(sim, plan)
+    assert (slab >= 0).all()
+    nl = sim.neighbours
+    rows = np.repeat(np.arange(sim.pool.n), nl.count[:sim.pool.n])
+    cols = np.concatenate([nl.nbr[i, :nl.count[i]] for i in range(sim.pool.n)])
+    assert rows.size > 10 * sim.pool.n
+    assert np.abs(slab[rows] - slab[cols]).max() <= 1
+    assert plan[3] >= 6  # enough slabs for two threads to share each phase
+
+
+def _sweep(sim, plan, vel, ksum, divergence: bool, dt: float = 2e-3):
+    c, nl, a, n = sim.solver.pairs, sim.neighbours, sim.pool.arrays, sim.pool.n
+    scale, lift = (1.0, 0.0) if divergence else (1.0 / dt, dt * dt)
+    dfsph_sweep(*plan, numba.get_num_threads(), c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall,
+                c.wall_up, c.wall_sum, c.wall_up_sum, c.wall_up_min, a["density"], sim.values["fluid.rest_density"],
+                dt, divergence, sim.solver.factor, 1.0, a["mass"], 1.0 / a["mass"], scale, lift, vel, ksum)
+
+
+def _residual(sim, vel, ksum, divergence: bool, dt: float = 2e-3) -> float:
+    c, nl, a, n = sim.solver.pairs, sim.neighbours, sim.pool.arrays, sim.pool.n
+    return dfsph_errors(vel, a["density"], n, c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall_sum,
+                        sim.values["fluid.rest_density"], dt, divergence, sim.solver.factor, ksum, 1.0, np.zeros(n),
+                        np.empty(RESIDUAL_BLOCKS)) / n
+
+
+def test_a_sweep_gives_the_same_bits_on_one_and_two_threads():
+    """Slabs of one phase share no particle's neighbourhood, so the sweep's result does not depend on
+    how many threads took them (the plan balances for two threads whatever the count)."""
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.fail("this test needs numba to have at least 2 threads (NUMBA_NUM_THREADS)")
+    sim = _prepared(0.4)
+    n = sim.pool.n
+    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+    base = sim.pool.arrays["velocity"][:n].copy()
+    results = []
+    before = numba.get_num_threads()
+    try:
+        for threads in (1, 2, 1, 2):
+            numba.set_num_threads(threads)
+            vel, ksum = base.copy(), np.zeros(n)
+            for _ in range(2):
+                _sweep(sim, plan, vel, ksum, divergence=False)
+            results.append((vel, ksum))
+    finally:
+        numba.set_num_threads(before)
+    assert np.abs(results[0][0] - base).max() > 0 and results[0][1].max() > 0
+    for vel, ksum in results[1:]:
+        assert np.array_equal(vel, results[0][0]) and np.array_equal(ksum, results[0][1])
+
+
+def test_divergence_sweeps_only_take_kinetic_energy_out_and_shrink_the_residual():
+    """Each update cancels its particle's own divergence (e_i / D_i, D_i the error operator's diagonal)
+    and applies the pair terms to both particles, opposite: a projection in the kinetic-energy metric.
+    Sweep after sweep the kinetic energy may only fall, by half of e_i^2 / D_i per update, and the
+    residual falls."""
+    sim = _prepared(0.3)
+    n, a = sim.pool.n, sim.pool.arrays
+    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+    mass = a["mass"][:n]
+    vel = a["velocity"][:n].copy()
+    ksum = np.zeros(n)
+
+    def kinetic(v):
+        return 0.5 * float((mass * (v ** 2).sum(axis=1)).sum())
+
+    energies, residuals = [kinetic(vel)], [_residual(sim, vel, ksum, True)]
+    for _ in range(4):
+        _sweep(sim, plan, vel, ksum, divergence=True)
+        energies.append(kinetic(vel))
+        residuals.append(_residual(sim, vel, ksum, True))
+    assert all(e1 <= e0 * (1 + 1e-12) for e0, e1 in zip(energies, energies[1:])), energies
+    assert energies[-1] < energies[0]
+    assert residuals[-1] < 0.5 * residuals[0], residuals
+
+
+def test_fluid_pairs_keep_momentum_through_a_sweep():
+    """Without wall neighbours the sweep's velocity changes are pair terms of opposite sign (the
+    neighbour's term carries m_i / m_j): total momentum is unchanged to rounding."""
+    sim = _prepared(0.3)
+    n, a, nl = sim.pool.n, sim.pool.arrays, sim.neighbours
+    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+    nl.wall_count[:n] = 0  # this state as if no wall were near (the pair cache's wall sums too)
+    sim.solver.pairs.wall_sum[:n] = 0.0
+    sim.solver.pairs.wall_up_sum[:n] = 0.0
+    rng = np.random.default_rng(3)
+    vel = a["velocity"][:n] + 0.2 * rng.standard_normal((n, 3))
+    ksum = np.zeros(n)
+    mass = a["mass"][:n]
+    before = (mass[:, None] * vel).sum(axis=0)
+    _sweep(sim, plan, vel, ksum, divergence=True)
+    after = (mass[:, None] * vel).sum(axis=0)
+    assert ksum.max() > 0
+    scale = float((mass[:, None] * np.abs(vel - a["velocity"][:n])).sum())
+    assert np.abs(after - before).max() <= 1e-9 * scale, (before, after)
