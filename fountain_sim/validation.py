@@ -57,10 +57,11 @@ class RunConfig:
     stiffness: float | None = None  # [Pa], WCSPH only
     duration: float | None = None   # simulated seconds (case default when None)
     wall_gap: float | None = None   # ``fluid.wall_gap``, in particle spacings
+    sweep: str | None = None        # ``dfsph.sweep`` (gauss_seidel | jacobi), DFSPH only
 
     def label(self) -> str:
         parts = [self.solver]
-        for key in ("spacing", "cfl", "kernel", "stiffness", "wall_gap"):
+        for key in ("spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep"):
             val = getattr(self, key)
             if val is not None:
                 parts.append(f"{key}={val:g}" if isinstance(val, float) else f"{key}={val}")
@@ -204,7 +205,7 @@ def scene_for(case: str, config: RunConfig | None = None) -> Scene:
     """The case's scene with the config's overrides, validated like any scene.
 
     spacing, kernel, wall_gap: ``fluid.spacing``, ``fluid.kernel``, ``fluid.wall_gap``. stiffness:
-    ``fluid.stiffness`` (WCSPH).
+    ``fluid.stiffness`` (WCSPH). sweep: ``dfsph.sweep`` (DFSPH).
     cfl: ``set_cfl`` (``time.cfl``, and ``time.dt_max`` scaled with it).
     solver 'dfsph' drops the WCSPH-only settings and replaces artificial viscosity (keyed to a sound
     speed DFSPH does not have) by the Laplacian viscosity it amounts to,
@@ -231,6 +232,10 @@ def scene_for(case: str, config: RunConfig | None = None) -> Scene:
             _to_dfsph(d)
     elif c.solver != "none":
         raise ValueError("case 'jet' is ballistic: solver must be 'none'")
+    if c.sweep is not None:
+        if c.solver != "dfsph":
+            raise ValueError("sweep applies to solver 'dfsph' only")
+        d.setdefault("dfsph", {})["sweep"] = c.sweep
     spacing = fluid.get("spacing", 0.02)
     if c.cfl is not None:
         set_cfl(d, c.cfl)

@@ -53,6 +53,7 @@ def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
         runs += [("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=c)) for c in (0.2, 0.8)]
         runs.append(("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=0.4, kernel="wendland")))
         runs.append(("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=0.4, wall_gap=0.0)))
+    runs.append(("hydrostatic", RunConfig("dfsph", spacing=base_tank, cfl=0.4, sweep="gauss_seidel")))
     runs += [("hydrostatic", RunConfig("wcsph", spacing=base_tank, cfl=0.4, stiffness=b)) for b in (21250.0, 340000.0)]
     for solver in solvers:
         for k in (5, 10, 15, 20):
@@ -60,6 +61,7 @@ def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
         runs += [("dam_break", RunConfig(solver, spacing=base_dam, cfl=c)) for c in (0.2, 0.8)]
         runs.append(("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, kernel="wendland")))
         runs.append(("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, wall_gap=0.0)))
+    runs.append(("dam_break", RunConfig("dfsph", spacing=base_dam, cfl=0.4, sweep="gauss_seidel")))
     runs += [("dam_break", RunConfig("wcsph", spacing=base_dam, cfl=0.4, stiffness=b)) for b in (35000.0, 560000.0)]
     runs += [("jet", RunConfig("none", cfl=c)) for c in (0.1, 0.2, 0.4, 0.8)]
     for solver in solvers:
@@ -101,7 +103,7 @@ def run_sweep(runs, progress: bool = True) -> list:
 
 
 # ---------------------------------------------------------------------------------- outputs
-COLUMNS = ("case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "density_error_mean",
+COLUMNS = ("case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "density_error_mean",
            "density_error_max", "pressure_profile_error", "front_rms_error", "apex_error", "mass_balance_error",
            "wall_per_sim_s", "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations", "particles",
            "wall_s", "simulated_s")
@@ -187,8 +189,8 @@ def write_plot(results, path: Path) -> None:
 
 
 def _at_defaults(config) -> bool:
-    """Whether a run keeps the case's kernel, stiffness and wall gap (the knobs varied one at a time)."""
-    return config.kernel is None and config.stiffness is None and config.wall_gap is None
+    """Whether a run keeps the case's kernel, stiffness, wall gap and sweep (the knobs varied one at a time)."""
+    return config.kernel is None and config.stiffness is None and config.wall_gap is None and config.sweep is None
 
 
 def _series(results, case: str, solver: str) -> list:
@@ -231,21 +233,22 @@ def _orders(results) -> list[str]:
     return lines
 
 
-def _wall_gap_prices(results) -> list[str]:
-    """Each run at ``wall_gap`` 0 against the run at the same spacing and CFL with the default gap."""
+def _knob_prices(results, knob: str, value, with_: str, without: str) -> list[str]:
+    """Each run with the knob (a ``RunConfig`` field) at ``value`` against the run at the same spacing
+    and CFL at the defaults; ``with_`` / ``without`` name the default and the value in the text."""
     keys = {"hydrostatic": ("pressure_profile_error", "tank p-profile error"),
             "dam_break": ("front_rms_error", "dam-break front RMS")}
     out = []
     for r in results:
-        if r.config.wall_gap != 0.0 or r.case not in keys:
+        if getattr(r.config, knob) != value or r.case not in keys:
             continue
         base = [b for b in results if b.case == r.case and b.config.solver == r.config.solver
                 and b.config.spacing == r.config.spacing and b.config.cfl == r.config.cfl and _at_defaults(b.config)]
         if base:
             b = base[0]
             key, what = keys[r.case]
-            out.append(f"{r.config.solver.upper()} {what} {b.errors[key]:.3g} with the gap against {r.errors[key]:.3g} "
-                       f"without, at {b.wall_per_sim_s:.3g} against {r.wall_per_sim_s:.3g} s/s and {b.steps} "
+            out.append(f"{r.config.solver.upper()} {what} {b.errors[key]:.3g} {with_} against {r.errors[key]:.3g} "
+                       f"{without}, at {b.wall_per_sim_s:.3g} against {r.wall_per_sim_s:.3g} s/s and {b.steps} "
                        f"against {r.steps} steps (spacing {r.config.spacing:g} m)")
     return out
 
@@ -295,10 +298,14 @@ def _reading(results) -> list[str]:
                          f"(order {model:.2g}); the change between refinements {shrinks(numeric)} "
                          f"(order {numeric:.2g}).")
         out.append(text)
-    gap = _wall_gap_prices(results)
+    gap = _knob_prices(results, "wall_gap", 0.0, "with the gap", "without")
     if gap:
         out.append("- The no-tunnelling guard's gap (`fluid.wall_gap`, default 0.5 spacing; 0 stops a particle on "
                    "the wall surface): " + "; ".join(gap) + ".")
+    sweeps = _knob_prices(results, "sweep", "gauss_seidel", "with Jacobi iterations", "with Gauss-Seidel sweeps")
+    if sweeps:
+        out.append("- The constant-density solve's iteration (`dfsph.sweep`, default jacobi as SPlisHSPlasH's; "
+                   "gauss_seidel): " + "; ".join(sweeps) + ".")
     jet = [r for r in results if r.case == "jet"]
     if jet:
         rs = sorted(jet, key=lambda r: r.config.cfl or 0)
@@ -337,13 +344,14 @@ def markdown(results, command: str, seconds: float) -> str:
                   "series at CFL 0.4):", "", "| case | error | solver | order | errors |",
                   "| --- | --- | --- | --- | --- |"] + orders
     lines += ["", "<details><summary>Every run</summary>", "",
-              "| case | solver | spacing | cfl | kernel | stiffness | wall gap | density err mean | density err max | "
-              "p-profile err | front RMS [a] | apex err | s/s | ms/step | particle-steps/s | steps | iterations |",
-              "| " + " | ".join(["---"] * 17) + " |"]
+              "| case | solver | spacing | cfl | kernel | stiffness | wall gap | sweep | density err mean | "
+              "density err max | p-profile err | front RMS [a] | apex err | s/s | ms/step | particle-steps/s | steps | "
+              "iterations |",
+              "| " + " | ".join(["---"] * 18) + " |"]
     for r in results:
         row = r.row()
         lines.append("| " + " | ".join(_fmt(row.get(k)) for k in (
-            "case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "density_error_mean",
+            "case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "density_error_mean",
             "density_error_max", "pressure_profile_error", "front_rms_error", "apex_error", "wall_per_sim_s",
             "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations")) + " |")
     lines += ["", "</details>"]

@@ -42,15 +42,17 @@ CASE = "peers_dam_break"
 #: SPlisHSPlasH settings of the two pairs; ours are overrides of the case scene
 PEER_METHOD = {"dfsph": 4, "wcsph": 0}
 OURS = {
-    "dfsph": {"solver": "dfsph", "time.cfl": 0.4, "time.dt_max": 0.005},
+    # Gauss-Seidel sweeps: at this tolerance the constant-density solve needs more than its least
+    # iterations, where they pay (2.1 sweeps against 4.9 Jacobi iterations; docs/speed.md, eleventh session)
+    "dfsph": {"solver": "dfsph", "time.cfl": 0.4, "time.dt_max": 0.005, "dfsph.sweep": "gauss_seidel"},
     "wcsph": {},  # the case scene is the WCSPH pair as it stands
 }
-#: Our DFSPH tolerances. SPlisHSPlasH runs its packaged ones (maxError 0.05 %, maxErrorV 0.1 %, maxIterations
-#: 100; its divergence error is mean(D rho/Dt / rho0) * dt, as ours) and measures 0.054 % mean compression.
-#: Ours stops on the predicted compression; at 0.05 % its measured mean was 0.060 % over this 1 s (the warm-
-#: started solve), so it stops at 0.035 %: the loosest of 0.05/0.04/0.035/0.03 % whose measured mean stays
-#: under the issue's 0.05 % (0.0476 % on 2026-12-14; 0.04 % gave 0.0518 %)
-DFSPH_TOLERANCE = {"density_tolerance": 0.00035, "divergence_tolerance": 0.001, "max_iterations": 100}
+#: Our DFSPH tolerances: SPlisHSPlasH's packaged ones (maxError 0.05 %, maxErrorV 0.1 %, maxIterations 100;
+#: its divergence error is mean(D rho/Dt / rho0) * dt, as ours); it measures 0.054 % mean compression. Ours
+#: stops on the predicted compression and measured 0.039 % over this 1 s with Gauss-Seidel sweeps (2026-12-14,
+#: 2 threads). With Jacobi iterations 0.05 % measured 0.060 %, and the loosest that stayed under the issue's
+#: 0.05 % was 0.035 % (0.0476 %; 0.04 % gave 0.0518 %)
+DFSPH_TOLERANCE = {"density_tolerance": 0.0005, "divergence_tolerance": 0.001, "max_iterations": 100}
 COLUMNS = ("wall_per_sim_s", "ms_per_step", "mean_dt_ms", "particle_steps_per_s", "iterations",
            "compression_mean_pct", "compression_worst_pct")
 README_INTRO = ("Each block below was written by the `fountain_bench` command it names; method, the load caveat "

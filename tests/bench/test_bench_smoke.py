@@ -59,8 +59,9 @@ def test_peer_scene_is_our_case_turned_y_up():
     edges = [round((e - s) / (2 * r)) - 1 for s, e in zip(block["start"], block["end"])]
     assert edges == [10, 10, 10]
     assert config["Configuration"]["gravitation"] == [0.0, -9.81, -0.0]
-    assert config["Configuration"]["DFSPH"]["maxError"] == 0.05  # percent (its packaged value); ours stops tighter
-    assert scene.values["dfsph.density_tolerance"] == 0.00035
+    assert config["Configuration"]["DFSPH"]["maxError"] == 0.05  # percent (its packaged value), as ours
+    assert scene.values["dfsph.density_tolerance"] == 0.0005
+    assert scene.values["dfsph.sweep"] == "gauss_seidel"
 
 
 def test_scaling_quick_prints_exponent_and_memory():

@@ -17,9 +17,6 @@ from stability_cases import PRESSURE_SOLVERS, make, rows_by_id, run
 from fountain_sim.sph.invariants import Invariants, refresh_density
 
 ENERGY_REL_TOL = 0.02
-#: the same for the inviscid, frictionless tank, whose water column rises as its lattice disorders
-#: (test_dfsph_divergence_solve_never_adds_kinetic_energy)
-EXPANSION_REL_TOL = 0.04
 SPACING = 0.05
 #: density error of fluid at rest or gently moving (WCSPH is tuned for ~1 %)
 CALM_DENSITY = 0.05
@@ -440,15 +437,7 @@ def test_dam_break_shoots_nothing_off_the_floor(solver):
 def test_dfsph_divergence_solve_never_adds_kinetic_energy():
     """Issue 6: the divergence-free solve is a projection, so it may only take kinetic energy out (no
     viscosity here to hide a gain). It was none while its error counted the wall term once and its
-    correction twice (mirrored k_b): +1.0 J in the tank's first second, energy over budget at 0.74 s.
-
-    The energy budget here is EXPANSION_REL_TOL, not ENERGY_REL_TOL: with nothing to damp it, the
-    water column rises as its rest lattice disorders (the constant-density solve holds each summation
-    density at rho0, and the disordered packing takes more room). That potential energy grows with how
-    tightly the constant-density solve converges, not with anything the divergence solve does: over the
-    second the mean height rose 2.2 mm (+0.92 J of the 1.06 J that 2 % allows) with Jacobi sweeps at
-    the default tolerance, and 2.8 mm (+1.14 J, over) with Gauss-Seidel sweeps or with Jacobi at a
-    tolerance of 1e-4 (+1.16 J). The divergence solve's own claim is the per-solve one below."""
+    correction twice (mirrored k_b): +1.0 J in the tank's first second, energy over budget at 0.74 s."""
     sim = tank("dfsph", **{"artificial_viscosity.alpha": 0.0})
     solve, gains = sim.solver._solve, []
 
@@ -464,7 +453,7 @@ def test_dfsph_divergence_solve_never_adds_kinetic_energy():
         return result
 
     sim.solver._solve = observed
-    run(sim, 1.0, Invariants(sim, density_bound=0.3, rel_tol=EXPANSION_REL_TOL))
+    run(sim, 1.0, checked(sim, density_bound=0.3))
     assert len(gains) >= 400
     assert max(gains) <= 1e-9 * sum(abs(g) for g in gains), max(gains)
 

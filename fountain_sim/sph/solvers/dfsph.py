@@ -4,9 +4,9 @@
 One step, in SPlisHSPlasH's ``TimeStepDFSPH`` order: neighbours and density; the factors D_i; the
 divergence-free solve on the current velocities; the non-pressure effects; the time step; the
 constant-density solve on the predicted velocities; then the engine's integration, walls and emission.
-Both solves are iterations that correct velocities directly and stop on a mean-error tolerance: the
-constant-density one by Gauss-Seidel sweeps (``dfsph.sweep``, below), the divergence one by Jacobi
-iterations as SPlisHSPlasH does both (``dfsph.divergence_sweep``); after at least
+Both solves are iterations that correct velocities directly and stop on a mean-error tolerance:
+Jacobi iterations, as SPlisHSPlasH's, or for the constant-density solve Gauss-Seidel sweeps
+(``dfsph.sweep``, below); after at least
 ``dfsph.min_iterations`` (constant density, default 2, SPlisHSPlasH's minIterations) and
 ``dfsph.min_divergence_iterations`` (default 2; SPlisHSPlasH's divergence solve runs at least 1, which
 here let the pressure of a tank at rest at 0.025 m drift from hydrostatic: an RMS error of 0.25 rho0 g H,
@@ -51,13 +51,15 @@ same projected k_i = max(ksum_i + e_i / D_i, 0) unrelaxed, and its change applie
 opposite, to its neighbours' v_j. D_i is the error operator's diagonal, so an update cancels its own
 particle's error exactly and takes kinetic energy out (by e_i^2 / 2 D_i): a projection, stable without
 relaxation. Threads sweep slabs of the grid a support radius thick in three phases (``sweep_plan``):
-slabs of one phase share no neighbourhood, so the result is the one-thread one. On the peer dam break the
-constant-density solve took 2.2 sweeps a step against 4.9 Jacobi iterations, at a lower mean compression
-(0.033 against 0.047 %), and the pressure stage 10.9 -> 7.6 ms a step at 2 threads; a sweep (scattering to
-the neighbours) costs about 1.3 Jacobi iterations, so the divergence solve, which stops at its two
-least iterations, stays Jacobi (its stage 5.8 ms against 7.4 with sweeps; docs/speed.md, eleventh
-session). One least sweep (``dfsph.min_iterations`` 1) left the tank at rest moving and its pressure
-profile off hydrostatic (the accuracy and stability tests fail).
+slabs of one phase share no neighbourhood, so the result is the one-thread one. A sweep (it scatters to
+the neighbours) costs about 1.3 Jacobi iterations, and pays where the solve needs more than its least
+iterations: on the peer dam break at its tight tolerance, 2.2 sweeps a step against 4.9 Jacobi
+iterations at a lower mean compression (0.033 against 0.047 %), the pressure stage 10.9 -> 7.6 ms a step
+at 2 threads. At the default tolerance the solves of small tanks, dam breaks and the fountain stop at
+their least iterations, where sweeps cost 8-25 % more a step (docs/speed.md, eleventh session): Jacobi
+stays the default, and the divergence solve, which stops at its least iterations, is always Jacobi (with
+sweeps the peer case's divergence stage took 7.4 ms against 5.8). One least sweep
+(``dfsph.min_iterations`` 1) left a tank at rest moving and its pressure profile off hydrostatic.
 
 Warm start (2017 sec. 4.4): the divergence solve starts from half of last step's k, the
 constant-density one from 0.6 of it, on every particle. SPlisHSPlasH applies it only where a particle
@@ -211,7 +213,7 @@ def dfsph_correct(n, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, 
         vel[i, 2] -= scale * az
 
 
-#: the ways an iteration updates the particles (``dfsph.sweep``, ``dfsph.divergence_sweep``)
+#: the ways an iteration of the constant-density solve updates the particles (``dfsph.sweep``)
 SWEEPS = ("gauss_seidel", "jacobi")
 #: the slab axes of a Gauss-Seidel sweep (``sweep_plan``)
 SWEEP_Z, SWEEP_Y = 0, 1
@@ -487,18 +489,16 @@ class DFSPH(PressureSolver):
                 "(fraction of rho0: 0.001 = 0.1 %)", minimum=1e-7, maximum=0.5),
         Setting("dfsph.divergence_tolerance", "float", 0.01,
                 "stop the divergence solve when mean(D rho/Dt / rho0) * dt is below this", minimum=1e-7, maximum=1.0),
-        Setting("dfsph.sweep", "str", "gauss_seidel",
-                "how an iteration of the constant-density solve updates the particles: gauss_seidel (each "
-                "particle's correction applied at once, slabs of the grid swept in parallel: fewer iterations) "
-                "or jacobi (all from the same velocities, relaxed: SPlisHSPlasH's)", choices=SWEEPS),
-        Setting("dfsph.divergence_sweep", "str", "jacobi",
-                "the same for the divergence solve (jacobi: at its usual two iterations a Gauss-Seidel sweep "
-                "costs more than it saves; docs/speed.md, eleventh session)", choices=SWEEPS),
+        Setting("dfsph.sweep", "str", "jacobi",
+                "how an iteration of the constant-density solve updates the particles: jacobi (all from the "
+                "same velocities, relaxed: SPlisHSPlasH's; cheaper where the solve stops at its least "
+                "iterations) or gauss_seidel (each particle's correction applied at once, slabs of the grid "
+                "swept in parallel: less than half the iterations at tight tolerances; docs/speed.md, eleventh "
+                "session)", choices=SWEEPS),
         Setting("dfsph.max_iterations", "int", 100, "iteration cap of each solve", minimum=1, maximum=10000),
         Setting("dfsph.min_iterations", "int", 2,
-                "least iterations of the constant-density solve, whatever its error (SPlisHSPlasH's minIterations; "
-                "one Gauss-Seidel sweep left a tank at rest off hydrostatic: docs/speed.md, eleventh session)",
-                minimum=0, maximum=10000),
+                "least iterations (or sweeps) of the constant-density solve, whatever its error (SPlisHSPlasH's "
+                "minIterations)", minimum=0, maximum=10000),
         Setting("dfsph.min_divergence_iterations", "int", 2,
                 "least iterations of the divergence solve (SPlisHSPlasH's is 1: faster, but here the pressure of "
                 "fine tanks at rest drifts from hydrostatic; docs/speed.md, eighth session)",
@@ -549,7 +549,7 @@ class DFSPH(PressureSolver):
         on = v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]
         fraction = self.WARM_START_FRACTION if divergence else self.WARM_START_FRACTION_DENSITY
         least = v["dfsph.min_divergence_iterations" if divergence else "dfsph.min_iterations"]
-        if v["dfsph.divergence_sweep" if divergence else "dfsph.sweep"] == "gauss_seidel":
+        if not divergence and v["dfsph.sweep"] == "gauss_seidel":
             starts, ends, first, slabs = self.plan
             iterations, error = _gauss_seidel(
                 starts, ends, first, slabs, numba.get_num_threads(), sim.pool.n, c.index, nl.count, nl.wall_count,
@@ -595,7 +595,7 @@ class DFSPH(PressureSolver):
             self.pairs.update(sim)
             c = self.pairs
             dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, self.factor)
-            if "gauss_seidel" in (v["dfsph.sweep"], v["dfsph.divergence_sweep"]):
+            if v["dfsph.sweep"] == "gauss_seidel":
                 self.plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
                 np.divide(1.0, a["mass"][:n], out=self.inv_mass[:n])
         with sim.timed("divergence"):
