@@ -55,6 +55,7 @@ GRID_PARALLEL_MIN_TBB = 8000
 TBB_PARALLEL_MIN = 500
 
 _LAYER: list[str] = []
+_NO_COUNT = np.zeros(1, dtype=np.int32)  # the neighbour counts' stand-in where there is no grid
 
 
 @njit(cache=True, parallel=True)
@@ -103,14 +104,21 @@ def _symplectic_euler(pos, vel, acc, age, n, dt):
 
 
 @njit(cache=True, parallel=True)
-def _max_norms(v, a, n):
-    """(max_i |v_i|, max_i |a_i|) over the first n rows, in one parallel loop."""
+def _max_norms(v, a, n, count, wall_count, split):
+    """(max |v_i| over particles with a fluid or wall neighbour, max |v_i| over those without, max_i |a_i|)
+    over the first n rows, in one parallel loop; ``split`` False: every particle counts as having one
+    (``count``, ``wall_count``: this step's neighbour counts, read only when ``split``)."""
     mv = 0.0
+    mi = 0.0
     ma = 0.0
     for i in prange(n):
-        mv = max(mv, v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2])
+        s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+        if split and count[i] == 0 and wall_count[i] == 0:
+            mi = max(mi, s)
+        else:
+            mv = max(mv, s)
         ma = max(ma, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2])
-    return math.sqrt(mv), math.sqrt(ma)
+    return math.sqrt(mv), math.sqrt(mi), math.sqrt(ma)
 
 
 @njit(cache=True, parallel=True)
@@ -303,12 +311,25 @@ class Simulation:
     def choose_dt(self, sound_speed: float) -> float:
         """dt = min(dt_max, cfl * spacing / (c + max speed), 0.25 sqrt(spacing / max |a|))
         (Monaghan 1992 sec. 10.3), each effect's own stability limit (``Effect.max_dt``), and never
-        past the end of an ``advance``."""
+        past the end of an ``advance``.
+
+        With a neighbour grid the speed limit counts only particles that have a fluid or wall
+        neighbour this step; one without any (spray) is at least a support radius h from everything,
+        so it may move (support_factor - 1 - cfl) spacings (at least cfl spacings) in the step and a
+        neighbour coming at it cfl spacings: they still end at least a spacing apart, and its next step
+        sees the pair (the corner spray that set the peer dam break's step)."""
         v, st = self.values, self.pool
         dt = v["time.dt_max"]
-        vmax, amax = _max_norms(st.arrays["velocity"], st.arrays["acceleration"], st.n)
+        nl = self.neighbours
+        split = nl is not None and st.n > 0
+        count, wall_count = (nl.count, nl.wall_count) if split else (_NO_COUNT, _NO_COUNT)
+        vmax, vfree, amax = _max_norms(st.arrays["velocity"], st.arrays["acceleration"], st.n, count, wall_count,
+                                       split)
+        cfl = v["time.cfl"]
         if sound_speed + vmax > 0.0:
-            dt = min(dt, v["time.cfl"] * self.spacing / (sound_speed + vmax))
+            dt = min(dt, cfl * self.spacing / (sound_speed + vmax))
+        if vfree > 0.0:
+            dt = min(dt, max(v["fluid.support_factor"] - 1.0 - cfl, cfl) * self.spacing / vfree)
         if amax > 0.0:
             dt = min(dt, FORCE_FACTOR * math.sqrt(self.spacing / amax))
         for effect in self.effects:

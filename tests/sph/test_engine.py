@@ -211,3 +211,24 @@ def test_a_small_step_runs_on_one_thread(solver, layer, monkeypatch):
     finally:
         numba.set_num_threads(before)
     assert np.array_equal(runs[0], runs[1])
+
+
+def test_a_particle_without_neighbours_sets_the_step_by_its_own_reach():
+    """Spray far from everything may move (support_factor - 1 - cfl) spacings a step instead of cfl
+    (``Simulation.choose_dt``): a particle flying alone at 10 m/s gets dt = 0.6 spacing / 10 m/s here;
+    one spacing above the water, with neighbours, the same speed gets the CFL step, 0.4 spacing / 10 m/s
+    (DFSPH: no speed of sound in it; the divergence solve, which runs before the step is chosen, slows
+    the particle with neighbours a little, hence 2 %)."""
+    from fountain_sim.bench.peers import with_solver
+
+    sim = Simulation(with_solver(Scene.load("hydrostatic_tank"), "dfsph"))  # support 2 spacings, cfl 0.4
+    sim.step()
+    s, cfl, sf = sim.spacing, sim.get("time.cfl"), sim.get("fluid.support_factor")
+    top = int(np.argmax(sim.state.positions[:, 2]))
+    lone = 0 if top != 0 else 1
+    above = sim.state.positions[top] + [0.0, 0.0, s]
+    for where, reach, rel in (([0.15, 0.15, 0.45], max(sf - 1.0 - cfl, cfl), 1e-9), (above, cfl, 0.02)):
+        sim.pool.arrays["position"][lone] = where
+        sim.pool.arrays["velocity"][lone] = [10.0, 0.0, 0.0]
+        dt = sim.step()
+        assert dt == pytest.approx(reach * s / 10.0, rel=rel), where

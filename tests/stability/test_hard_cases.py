@@ -114,10 +114,20 @@ def test_30_m_s_jet_into_a_shallow_basin(solver):
 
 # ------------------------------------------------------------------------------ 3. stiff fluid, huge steps
 def controller_bound(sim) -> float:
-    """The CFL bound of the next step [s], from the state before it."""
-    c = sim.solver.sound_speed()
-    vmax = float(np.linalg.norm(sim.state.velocities, axis=1).max()) if sim.state.velocities.size else 0.0
-    return sim.get("time.cfl") * sim.spacing / (c + vmax) if c + vmax > 0 else math.inf
+    """The CFL bound of the next step [s], from the state before it: cfl spacings at c + the fastest
+    particle that has a neighbour, and (support_factor - 1 - cfl) spacings (at least cfl) at the
+    fastest that has none (``Simulation.choose_dt``), counted on the neighbours the step will find."""
+    refresh_density(sim)  # the neighbours of these positions, as the step finds them again
+    c, cfl, s = sim.solver.sound_speed(), sim.get("time.cfl"), sim.spacing
+    n, nl = sim.pool.n, sim.neighbours
+    speed = np.linalg.norm(sim.state.velocities, axis=1)
+    free = (nl.count[:n] == 0) & (nl.wall_count[:n] == 0)
+    vmax = float(speed[~free].max()) if (~free).any() else 0.0
+    vfree = float(speed[free].max()) if free.any() else 0.0
+    bound = cfl * s / (c + vmax) if c + vmax > 0 else math.inf
+    if vfree > 0:
+        bound = min(bound, max(sim.get("fluid.support_factor") - 1 - cfl, cfl) * s / vfree)
+    return bound
 
 
 @pytest.mark.parametrize("solver", ["wcsph"])  # stiffness is WCSPH's; DFSPH is incompressible
