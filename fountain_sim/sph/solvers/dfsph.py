@@ -409,6 +409,25 @@ def _warm(previous, n, fraction, out):
 
 
 @njit(cache=True)
+def _start_solve(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, dt, dt_last,
+                 divergence, warm, warm_fraction, vel, ksum, k):
+    """A solve's constants, (scale, lift, per_step, weight) as ``_jacobi`` describes them, after zeroing
+    ``ksum`` and applying ``warm_fraction`` of ``warm`` (the warm start); ``_jacobi`` and
+    ``_gauss_seidel`` start with it."""
+    scale = 1.0 if divergence else 1.0 / dt
+    # the hydrostatic wall extrapolation belongs to pressure, k = kappa dt^2 (none in the divergence solve)
+    lift = 0.0 if divergence else dt * dt
+    per_step = dt if divergence else 1.0  # the divergence error is a rate: x dt
+    weight = min(1.0, 2.0 * dt / dt_last) if dt_last > 0.0 else 1.0
+    ksum[:n] = 0.0
+    if warm_fraction > 0.0:
+        _warm(warm, n, warm_fraction, k)
+        dfsph_correct(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k,
+                      scale, lift, vel)
+    return scale, lift, per_step, weight
+
+
+@njit(cache=True)
 def _jacobi(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, density, rho0, dt,
             dt_last, divergence, factor, warm, warm_fraction, tolerance, min_iterations, max_iterations, vel, ksum, k):
     """Jacobi iterations on ``vel`` until the mean error (x dt for divergence) <= tolerance, at least
@@ -423,17 +442,9 @@ def _jacobi(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_
     out (issue 6: 113 m/s from a 0.1 ms step after 5 ms ones, worse at every retry). Removing it no
     faster than a step of half the last one would keeps that velocity bounded; steps longer than half
     the last (every step the CFL controller takes on its own) are unchanged."""
-    scale = 1.0 if divergence else 1.0 / dt
-    # the hydrostatic wall extrapolation belongs to pressure, k = kappa dt^2 (none in the divergence solve)
-    lift = 0.0 if divergence else dt * dt
-    per_step = dt if divergence else 1.0  # the divergence error is a rate: x dt
-    weight = min(1.0, 2.0 * dt / dt_last) if dt_last > 0.0 else 1.0
-    ksum[:n] = 0.0
+    scale, lift, per_step, weight = _start_solve(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum,
+                                                 wall_up_min, dt, dt_last, divergence, warm, warm_fraction, vel, ksum, k)
     partial = np.empty(RESIDUAL_BLOCKS)
-    if warm_fraction > 0.0:
-        _warm(warm, n, warm_fraction, k)
-        dfsph_correct(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k,
-                      scale, lift, vel)
     iterations, error = 0, 0.0
     while iterations < max_iterations:
         total = dfsph_errors(vel, density, n, offset, cnt, wcnt, fluid, unit, wall_sum, rho0, dt, divergence, factor,
@@ -454,16 +465,9 @@ def _gauss_seidel(starts, ends, first, slabs, workers, n, offset, cnt, wcnt, flu
     """``_jacobi``'s solve with Gauss-Seidel sweeps (``dfsph_sweep``) for its iterations: the same
     warm start, the same residual (an error pass, ``dfsph_errors``, from the second sweep it may stop
     at on), the same tolerance and weight. Returns (sweeps, mean error)."""
-    scale = 1.0 if divergence else 1.0 / dt
-    lift = 0.0 if divergence else dt * dt
-    per_step = dt if divergence else 1.0
-    weight = min(1.0, 2.0 * dt / dt_last) if dt_last > 0.0 else 1.0
-    ksum[:n] = 0.0
+    scale, lift, per_step, weight = _start_solve(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum,
+                                                 wall_up_min, dt, dt_last, divergence, warm, warm_fraction, vel, ksum, k)
     partial = np.empty(RESIDUAL_BLOCKS)
-    if warm_fraction > 0.0:
-        _warm(warm, n, warm_fraction, k)
-        dfsph_correct(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k,
-                      scale, lift, vel)
     iterations, error = 0, 0.0
     while True:
         if iterations >= min_iterations or iterations >= max_iterations:
