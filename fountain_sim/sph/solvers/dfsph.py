@@ -53,9 +53,9 @@ particle's error exactly and takes kinetic energy out (by e_i^2 / 2 D_i): a proj
 relaxation. Threads sweep slabs of the grid a support radius thick in three phases (``sweep_plan``):
 slabs of one phase share no neighbourhood, so the result is the one-thread one. A sweep (it scatters to
 the neighbours) costs about 1.3 Jacobi iterations, and pays where the solve needs more than its least
-iterations: on the peer dam break at its tight tolerance, 2.2 sweeps a step against 4.9 Jacobi
+iterations: on the peer dam break at a tolerance of 0.035 %, 2.2 sweeps a step against 4.9 Jacobi
 iterations at a lower mean compression (0.033 against 0.047 %), the pressure stage 10.9 -> 7.6 ms a step
-at 2 threads. At the default tolerance the solves of small tanks, dam breaks and the fountain stop at
+at 2 threads (``fountain_bench peers`` runs sweeps, at SPlisHSPlasH's 0.05 %). At the default tolerance the solves of small tanks, dam breaks and the fountain stop at
 their least iterations, where sweeps cost 8-25 % more a step (docs/speed.md, eleventh session): Jacobi
 stays the default, and the divergence solve, which stops at its least iterations, is always Jacobi (with
 sweeps the peer case's divergence stage took 7.4 ms against 5.8). One least sweep
