@@ -548,26 +548,24 @@ class DFSPH(PressureSolver):
             self.inv_mass = np.zeros(pool.capacity)
 
     def _solve(self, vel, dt: float, divergence: bool, warm: np.ndarray, tolerance: float) -> tuple[int, float]:
-        """Jacobi iterations on ``vel`` (see ``_jacobi``) over this step's ``PairCache``."""
+        """The solve's iterations on ``vel`` over this step's ``PairCache``: Jacobi (``_jacobi``), or for the
+        constant-density solve with ``dfsph.sweep: gauss_seidel`` sweeps over this step's plan
+        (``_gauss_seidel``)."""
         sim, v, c, nl = self.sim, self.sim.values, self.pairs, self.sim.neighbours
+        a = sim.pool.arrays
         on = v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]
-        fraction = self.WARM_START_FRACTION if divergence else self.WARM_START_FRACTION_DENSITY
+        fraction = (self.WARM_START_FRACTION if divergence else self.WARM_START_FRACTION_DENSITY) if on else 0.0
         least = v["dfsph.min_divergence_iterations" if divergence else "dfsph.min_iterations"]
+        rows = (sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum,
+                c.wall_up_sum, c.wall_up_min, a["density"], v["fluid.rest_density"], dt, sim.dt, divergence,
+                self.factor)
+        rest = (warm, fraction, tolerance, least, v["dfsph.max_iterations"], vel, self.ksum, self.k)
         if not divergence and v["dfsph.sweep"] == "gauss_seidel":
             starts, ends, first, slabs = self.plan
-            iterations, error = _gauss_seidel(
-                starts, ends, first, slabs, numba.get_num_threads(), sim.pool.n, c.index, nl.count, nl.wall_count,
-                c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum, c.wall_up_min,
-                sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence, self.factor,
-                sim.pool.arrays["mass"], self.inv_mass, warm, fraction if on else 0.0, tolerance, least, v["dfsph.max_iterations"],
-                vel, self.ksum, self.k)
-            sim.count("divergence" if divergence else "pressure", iterations)
-            return iterations, error
-        iterations, error = _jacobi(
-            sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum,
-            c.wall_up_sum, c.wall_up_min, sim.pool.arrays["density"], v["fluid.rest_density"], dt, sim.dt, divergence,
-            self.factor, warm, fraction if on else 0.0, tolerance, least, v["dfsph.max_iterations"],
-            vel, self.ksum, self.k)
+            iterations, error = _gauss_seidel(starts, ends, first, slabs, numba.get_num_threads(), *rows,
+                                              a["mass"], self.inv_mass, *rest)
+        else:
+            iterations, error = _jacobi(*rows, *rest)
         sim.count("divergence" if divergence else "pressure", iterations)  # stats()['calls']: iterations so far
         return iterations, error
 
