@@ -129,6 +129,9 @@ def dfsph_errors(vel, density, n, offset, nbr_count, wnbr_count, fluid, unit, wa
     for b in prange(blocks):
         part = 0.0
         for i in range(b * size, min(n, (b + 1) * size)):
+            if divergence and nbr_count[i] + wnbr_count[i] < MIN_DIVERGENCE_NEIGHBOURS:
+                k_out[i] = -ksum[i]  # left out: no error to find, none in the residual
+                continue
             vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
             fluid_rate = 0.0
             for k in range(nbr_count[i]):
@@ -136,13 +139,7 @@ def dfsph_errors(vel, density, n, offset, nbr_count, wnbr_count, fluid, unit, wa
                 fluid_rate += fluid[i, 0, k] * (vx - vel[j, 0]) + fluid[i, 1, k] * (vy - vel[j, 1]) + \
                     fluid[i, 2, k] * (vz - vel[j, 2])
             rate = unit * fluid_rate + WALL_MIRROR * (vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2])
-            if divergence:
-                e = rate
-                if nbr_count[i] + wnbr_count[i] < MIN_DIVERGENCE_NEIGHBOURS:
-                    k_out[i] = -ksum[i]
-                    continue
-            else:
-                e = weight * (density[i] / rho0 - 1.0) + dt * rate
+            e = rate if divergence else weight * (density[i] / rho0 - 1.0) + dt * rate
             k_out[i] = max(ksum[i] + RELAXATION * e * factor[i], 0.0) - ksum[i]
             part += abs(e) if ksum[i] > 0.0 else max(e, 0.0)
         partial[b] = part
