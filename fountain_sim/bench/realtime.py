@@ -7,9 +7,13 @@ to stay 0.05 m above it), the jets and the emitter stay as they are. After the e
 reached their steady number (one lifetime, 4 s), ``/fountain/stats`` and ``/fountain/particles`` are
 read for a window of wall time: the run holds when the simulated time advanced at least 0.98 x the
 wall time (the node paces itself to 1.0 exactly when it keeps up) and clouds arrived at >= 29 Hz.
+The table gives the particles emitted per simulated second too: the emitter places none where it would
+overlap the last one (``emitter.clearance``), so at longer steps a fountain emits fewer than its rate.
 Counts are tried upwards until one fails; then ``--refine`` bisections between the largest count that
 held and the first that did not, as far as the basin water, which comes in whole layers of particles,
 has a fountain between them.
+
+``--engine`` times the engine alone on each count, and prints what sizes its step (``step_limits``).
 
 Start-up. With the compile cache warm (a first launch warms it), the wall time from launching the
 node to the first cloud arriving on ``/fountain/particles``.
@@ -20,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 import os
 import signal
 import subprocess
@@ -28,6 +33,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from fountain_sim.bench.peers import ROOT, load_line, threads_text, update_readme, with_solver
@@ -77,7 +83,8 @@ def fountain_with(count: int, solver: str | None = None, cfl: float | None = Non
 
 
 class Listener:
-    """Counts clouds and keeps (receive time, sim time, alive, achieved factor) of every SimStats."""
+    """Counts clouds and keeps (receive time, sim time, alive, achieved factor, emitted so far) of every
+    SimStats."""
 
     def __init__(self):
         import rclpy
@@ -93,7 +100,7 @@ class Listener:
         self.node = Node("fountain_bench_realtime")
         self.lock = threading.Lock()
         self.clouds: list[tuple[float, int]] = []
-        self.stats: list[tuple[float, float, int, float]] = []
+        self.stats: list[tuple[float, float, int, float, int]] = []
         self.node.create_subscription(PointCloud2, PARTICLES_TOPIC, self._cloud, PARTICLES_QOS)
         self.node.create_subscription(SimStats, STATS_TOPIC, self._stats, STATS_QOS)
         self.executor = SingleThreadedExecutor()
@@ -108,7 +115,7 @@ class Listener:
     def _stats(self, msg) -> None:
         with self.lock:
             self.stats.append((time.monotonic(), msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
-                               msg.particles_alive, msg.real_time_factor))
+                               msg.particles_alive, msg.real_time_factor, msg.particles_emitted))
 
     def clear(self) -> None:
         with self.lock:
@@ -195,16 +202,18 @@ def realtime_run(listener: Listener, count: int, solver: str | None, threads: in
     factor = (stats[-1][1] - stats[0][1]) / (stats[-1][0] - stats[0][0])
     hz = (len(clouds) - 1) / (clouds[-1][0] - clouds[0][0])
     particles = round(sum(s[2] for s in stats) / len(stats))
+    emitted = (stats[-1][4] - stats[0][4]) / (stats[-1][1] - stats[0][1])
     return {"count": count, "particles": particles, "initial": initial, "factor": factor,
-            "factor_min": min(s[3] for s in stats), "cloud_hz": hz,
+            "factor_min": min(s[3] for s in stats), "cloud_hz": hz, "emitted_per_s": emitted,
             "holds": factor >= HOLD_FACTOR and hz >= HOLD_CLOUD_HZ}
 
 
 def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, cfl: float | None = None,
-               emit: bool = True) -> dict:
+               emit: bool = True, limits: bool = True) -> dict:
     """The engine alone (no node, no ROS) on the same fountain: after one lifetime, ``steps`` steps
-    timed in this process; ms per step, mean dt, the real-time factor it could reach and the stages, and
-    at the end how many particles were emitted ones and how many had no fluid or wall neighbour.
+    timed in this process; ms per step, mean dt, the real-time factor it could reach and the stages,
+    particles emitted per simulated second, and at the end how many particles were emitted ones and how
+    many had no fluid or wall neighbour; then (``limits``) what sizes its step (``step_limits``).
     ``emit=False``: the same basin water with the emitter at rate 0 (what the spray costs is the rest)."""
     import numba
 
@@ -216,6 +225,7 @@ def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, c
     sim = Simulation(scene if emit else scene.with_overrides({"emitter.rate": 0.0}))
     sim.advance(EMITTER_LIFETIME_S)
     stages: dict[str, float] = {}
+    e0 = sim.stats()["emitted"]
     t0, s0 = time.perf_counter(), sim.time
     for _ in range(steps):
         sim.step()
@@ -223,10 +233,51 @@ def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, c
             stages[k] = stages.get(k, 0.0) + v
     wall = time.perf_counter() - t0
     n, nl = sim.pool.n, sim.neighbours
-    return {"particles": n, "ms_per_step": 1e3 * wall / steps, "dt_ms": 1e3 * (sim.time - s0) / steps,
-            "factor": (sim.time - s0) / wall, "stages_ms": {k: 1e3 * v / steps for k, v in stages.items()},
-            "emitted": int((sim.pool.arrays["kind"][:n] == EMITTED).sum()),
-            "isolated": int(((nl.count[:n] == 0) & (nl.wall_count[:n] == 0)).sum())}
+    out = {"particles": n, "ms_per_step": 1e3 * wall / steps, "dt_ms": 1e3 * (sim.time - s0) / steps,
+           "factor": (sim.time - s0) / wall, "stages_ms": {k: 1e3 * v / steps for k, v in stages.items()},
+           "emitted": int((sim.pool.arrays["kind"][:n] == EMITTED).sum()),
+           "isolated": int(((nl.count[:n] == 0) & (nl.wall_count[:n] == 0)).sum()),
+           "emitted_per_s": (sim.stats()["emitted"] - e0) / (sim.time - s0)}
+    if limits and nl is not None:
+        out["limits"] = step_limits(sim, max(steps // 5, 20))
+    return out
+
+
+def step_limits(sim, steps: int) -> dict:
+    """What sizes the time step, over ``steps`` more (untimed) steps, each followed by the density of its
+    new positions so that the neighbour counts are the ones the next step's CFL condition sees: the
+    fastest particle with a fluid or wall neighbour (the speed ``Simulation.choose_dt`` divides by), how
+    often that was a particle emitted in the last two steps, and the largest relative speed of a
+    neighbour pair (fluid pairs, and a particle against its static wall neighbours): the speed a CFL rule
+    on relative speeds alone would size the step by (with the solver's sound speed added, as
+    ``choose_dt`` adds it). Speeds are medians over the steps [m/s]."""
+    from fountain_sim.sph.invariants import refresh_density
+    from fountain_sim.sph.state import EMITTED
+
+    cfl_speed, relative, fresh = [], [], 0
+    for _ in range(steps):
+        sim.step()
+        refresh_density(sim)
+        a, n, nl = sim.pool.arrays, sim.pool.n, sim.neighbours
+        v = a["velocity"][:n]
+        speed = np.linalg.norm(v, axis=1)
+        count, walls = nl.count[:n], nl.wall_count[:n]
+        coupled = np.flatnonzero((count > 0) | (walls > 0))
+        if coupled.size == 0:
+            continue
+        k = coupled[np.argmax(speed[coupled])]
+        cfl_speed.append(speed[k])
+        fresh += bool(a["kind"][k] == EMITTED and a["age"][k] <= 2.0 * sim.dt)
+        listed = np.arange(nl.nbr.shape[1])[None, :] < count[:, None]
+        i, j = np.nonzero(listed)[0], nl.nbr[:n][listed]
+        pair = float(np.linalg.norm(v[i] - v[j], axis=1).max()) if i.size else 0.0
+        relative.append(max(pair, float(speed[walls > 0].max()) if (walls > 0).any() else 0.0))
+    cfl, c = sim.values["time.cfl"], sim.solver.sound_speed()
+    rel = float(np.median(relative)) if relative else 0.0
+    return {"steps": steps, "cfl_speed": float(np.median(cfl_speed)) if cfl_speed else 0.0,
+            "fresh_fraction": fresh / max(len(cfl_speed), 1), "relative_speed": rel,
+            "relative_dt_ms": 1e3 * min(sim.values["time.dt_max"], cfl * sim.spacing / (c + rel))
+            if c + rel > 0 else math.nan}
 
 
 def bisect_counts(holds, lo: int, hi: int, steps: int) -> int:
@@ -270,6 +321,9 @@ def main(argv: list[str]) -> int:
     what = (args.solver or "its own solver") + (f", cfl {args.cfl:g}" if args.cfl is not None else "")
     if args.no_emitter and not args.engine:
         parser.error("--no-emitter needs --engine")
+    from fountain_sim.sph import Scene
+
+    rate = Scene.load("fountain").values["emitter.rate"]  # [particles/s], the same in every count's fountain
     if args.engine:
         what += ", emitter off" if args.no_emitter else ""
         print(f"fountain_bench realtime --engine: fountain ({what}), engine alone, "
@@ -281,6 +335,15 @@ def main(argv: list[str]) -> int:
             print(f"{count:>6}: {r['particles']} particles ({r['emitted']} emitted, {r['isolated']} without a "
                   f"neighbour), {r['ms_per_step']:.3f} ms/step, dt {r['dt_ms']:.3f} ms, "
                   f"{r['factor']:.3f} x real time; stages ms: {stages}")
+            if not args.no_emitter:
+                print(f"        emitted {r['emitted_per_s']:.0f} per simulated s (the scene's rate {rate:g})")
+            lim = r.get("limits")
+            if lim:
+                print(f"        step, over {lim['steps']} more steps (medians): the fastest particle with a "
+                      f"neighbour {lim['cfl_speed']:.2f} m/s (emitted in the last two steps in "
+                      f"{100 * lim['fresh_fraction']:.0f} % of them); the fastest neighbour pair or wall contact "
+                      f"{lim['relative_speed']:.2f} m/s apart, so a CFL rule on relative speeds would "
+                      f"allow {lim['relative_dt_ms']:.3f} ms; real time needs <= {r['dt_ms']:.3f} ms per step")
         print(f"after the runs: {load_line()}")
         return 0
     domain, _lock = take_domain_id()
@@ -294,7 +357,8 @@ def main(argv: list[str]) -> int:
         starts = [startup(listener, args.threads) for _ in range(args.startup_runs)]
         print(f"start-up, launch to first cloud: {', '.join(f'{s:.2f} s' for s in starts)} "
               f"(the first run {'may include' if len(starts) > 1 else 'includes any'} compiling)")
-        print(f"{'asked':>6} {'alive':>6} {'at start':>8} {'sim s/wall s':>12} {'min factor':>10} {'clouds Hz':>9}  holds")
+        print(f"{'asked':>6} {'alive':>6} {'at start':>8} {'sim s/wall s':>12} {'min factor':>10} {'clouds Hz':>9} "
+              f"{'emitted/s':>9}  holds")
         rows = []
 
         def run(count: int) -> dict | None:
@@ -305,7 +369,7 @@ def main(argv: list[str]) -> int:
                 return None
             rows.append(r)
             print(f"{count:>6} {r['particles']:>6} {r['initial']:>8} {r['factor']:>12.3f} {r['factor_min']:>10.3f} "
-                  f"{r['cloud_hz']:>9.1f}  {'yes' if r['holds'] else 'no'}")
+                  f"{r['cloud_hz']:>9.1f} {r['emitted_per_s']:>9.0f}  {'yes' if r['holds'] else 'no'}")
             return r
 
         for count in args.counts:
@@ -337,9 +401,10 @@ def main(argv: list[str]) -> int:
         lines = [f"**Real time and start-up** (`{cmd}`; fountain, {what}, node + "
                  f"{'bridge' if bridge else 'no bridge'}, {threads_text(args.threads)}; "
                  f"{load_line(' at the end')}):", "",
-                 "| particles alive | sim s / wall s | clouds Hz | holds |", "|---|---|---|---|"]
-        lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {'yes' if r['holds'] else 'no'} |"
-                  for r in rows]
+                 f"| particles alive | sim s / wall s | clouds Hz | emitted per sim s (scene: {rate:g}) | holds |",
+                 "|---|---|---|---|---|"]
+        lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {r['emitted_per_s']:.0f} | "
+                  f"{'yes' if r['holds'] else 'no'} |" for r in rows]
         lines += ["", f"- {summary}", f"- start-up, launch to first cloud (cache warm): {starts[-1]:.2f} s"]
         cfl = f"-cfl{args.cfl:g}" if args.cfl is not None else ""
         update_readme(f"realtime-{args.solver or 'scene'}-t{args.threads}{cfl}", lines)

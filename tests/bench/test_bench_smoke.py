@@ -74,7 +74,9 @@ def test_scaling_quick_prints_exponent_and_memory():
 def test_realtime_quick_runs_node_and_bridge():
     text = bench("realtime", "--quick", "--threads", "1", timeout=400.0)
     assert re.search(rf"start-up, launch to first cloud: {NUMBER} s", text), text
-    assert re.search(rf"^\s+3000\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+(yes|no)$", text, re.M), text
+    found = re.search(rf"^\s+3000\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+({NUMBER})\s+(yes|no)$",
+                      text, re.M)
+    assert found and 0 < float(found.group(1)) <= 310, text  # emitted per simulated second (rate 300)
 
 
 def test_realtime_engine_times_the_engine_alone():
@@ -90,6 +92,15 @@ def test_realtime_engine_times_the_engine_alone():
     assert 2.2 < dt < 3.2, text
     assert 0 < emitted < alive and isolated <= emitted, text
     assert "fountain (dfsph, cfl 0.8), engine alone" in text, text
+    rate = re.search(rf"^\s+emitted ({NUMBER}) per simulated s \(the scene's rate 300\)$", text, re.M)
+    assert rate and 0 < float(rate.group(1)) <= 310, text
+    limits = re.search(rf"the fastest particle with a neighbour ({NUMBER}) m/s \(emitted in the last two steps in "
+                       rf"({NUMBER}) % of them\); the fastest neighbour pair or wall contact ({NUMBER}) m/s apart, so a "
+                       rf"CFL rule on relative speeds would allow ({NUMBER}) ms; real time needs <= ({NUMBER}) ms", text)
+    assert limits, text
+    speed, fresh, relative, relative_dt, needs = (float(limits.group(k)) for k in range(1, 6))
+    assert 6.0 < speed < 8.0 and 0 <= fresh <= 100, text  # the 7 m/s storey sets the step
+    assert relative_dt == pytest.approx(min(4.0, 0.8 * 25.0 / relative), rel=2e-3) and needs == dt, text
 
 
 def test_realtime_engine_without_the_emitter_keeps_the_basin_water():
