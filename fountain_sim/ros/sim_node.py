@@ -88,7 +88,11 @@ NODE_SETTINGS = SettingGroup([
 ])
 
 #: The simulation never owes more than this much wall time of stepping: beyond it, it falls behind.
-MAX_LAG_S = 0.1
+#: Within it, a node that can keep up catches up after a stall (a burst of work on the other processes, a
+#: collection, a splash that takes more solver iterations), so simulated time keeps tracking wall time
+#: (15 clouds at 30 Hz). At 0.1 s a node with 20 % to spare lost what each such stall put it behind
+#: and held 0.92-0.97 x real time (docs/speed.md, twelfth session).
+MAX_LAG_S = 0.5
 #: What the description of a reset-only (read-only) parameter adds.
 READ_ONLY_NOTE = "fixed when the scene loads (set it in the scene or a --params-file)"
 #: Shortest sleep between batches of steps [s]: fewer wake-ups when a step is much shorter than this.
