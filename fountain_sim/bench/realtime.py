@@ -247,19 +247,28 @@ def step_limits(sim, steps: int) -> dict:
     """What sizes the time step, over ``steps`` more (untimed) steps, each followed by the density of its
     new positions so that the neighbour counts are the ones the next step's CFL condition sees: the
     fastest particle with a fluid or wall neighbour (the speed ``Simulation.choose_dt`` divides by), how
-    often that was a particle emitted in the last two steps, and the largest relative speed of a
-    neighbour pair (fluid pairs, and a particle against its static wall neighbours): the speed a CFL rule
-    on relative speeds alone would size the step by (with the solver's sound speed added, as
-    ``choose_dt`` adds it). Speeds are medians over the steps [m/s]."""
+    often that was a particle emitted in the last two steps, the largest relative speed of a neighbour
+    pair (fluid pairs, and a particle against its static wall neighbours) and the largest speed at which
+    such a pair closes in (the relative velocity along the line between them, where it shortens it: the
+    jets leave the nozzle's wall and each other at speed). Each is the speed a CFL rule would size the
+    step by, with the solver's sound speed added as ``choose_dt`` adds it; a rule on pairs would still
+    have to bound how far a particle moves towards one not yet its neighbour (the lone-particle limit of
+    ``choose_dt``: (support_factor - 1 - cfl) spacings a step). Speeds are medians over the steps [m/s]."""
     from fountain_sim.sph.invariants import refresh_density
     from fountain_sim.sph.state import EMITTED
 
-    cfl_speed, relative, fresh = [], [], 0
+    def closing(x, v, xj, vj):
+        """Relative speeds |v - vj| and closing speeds max(-(v - vj).(x - xj) / |x - xj|, 0) of pairs."""
+        d, dv = x - xj, v - vj
+        r = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+        return np.linalg.norm(dv, axis=1), np.maximum(-np.einsum("ij,ij->i", dv, d) / r, 0.0)
+
+    cfl_speed, relative, closes, fresh = [], [], [], 0
     for _ in range(steps):
         sim.step()
         refresh_density(sim)
         a, n, nl = sim.pool.arrays, sim.pool.n, sim.neighbours
-        v = a["velocity"][:n]
+        x, v = a["position"][:n], a["velocity"][:n]
         speed = np.linalg.norm(v, axis=1)
         count, walls = nl.count[:n], nl.wall_count[:n]
         coupled = np.flatnonzero((count > 0) | (walls > 0))
@@ -268,16 +277,25 @@ def step_limits(sim, steps: int) -> dict:
         k = coupled[np.argmax(speed[coupled])]
         cfl_speed.append(speed[k])
         fresh += bool(a["kind"][k] == EMITTED and a["age"][k] <= 2.0 * sim.dt)
-        listed = np.arange(nl.nbr.shape[1])[None, :] < count[:, None]
-        i, j = np.nonzero(listed)[0], nl.nbr[:n][listed]
-        pair = float(np.linalg.norm(v[i] - v[j], axis=1).max()) if i.size else 0.0
-        relative.append(max(pair, float(speed[walls > 0].max()) if (walls > 0).any() else 0.0))
-    cfl, c = sim.values["time.cfl"], sim.solver.sound_speed()
-    rel = float(np.median(relative)) if relative else 0.0
+        rel, close = [0.0], [0.0]
+        for rows, counts, xj, vj in ((nl.nbr, count, x, v), (nl.wall_nbr, walls, sim.walls.position, None)):
+            listed = np.arange(rows.shape[1])[None, :] < counts[:, None]
+            i, j = np.nonzero(listed)[0], rows[:n][listed]
+            if i.size:  # walls are static: vj None
+                r_ij, c_ij = closing(x[i], v[i], xj[j], np.zeros((i.size, 3)) if vj is None else vj[j])
+                rel.append(float(r_ij.max()))
+                close.append(float(c_ij.max()))
+        relative.append(max(rel))
+        closes.append(max(close))
+    cfl, c, s = sim.values["time.cfl"], sim.solver.sound_speed(), sim.spacing
+
+    def allowed(speed: float) -> float:
+        return 1e3 * min(sim.values["time.dt_max"], cfl * s / (c + speed)) if c + speed > 0 else math.nan
+
+    rel, close = (float(np.median(x)) if x else 0.0 for x in (relative, closes))
     return {"steps": steps, "cfl_speed": float(np.median(cfl_speed)) if cfl_speed else 0.0,
             "fresh_fraction": fresh / max(len(cfl_speed), 1), "relative_speed": rel,
-            "relative_dt_ms": 1e3 * min(sim.values["time.dt_max"], cfl * sim.spacing / (c + rel))
-            if c + rel > 0 else math.nan}
+            "relative_dt_ms": allowed(rel), "closing_speed": close, "closing_dt_ms": allowed(close)}
 
 
 def bisect_counts(holds, lo: int, hi: int, steps: int) -> int:
@@ -343,7 +361,8 @@ def main(argv: list[str]) -> int:
                       f"neighbour {lim['cfl_speed']:.2f} m/s (emitted in the last two steps in "
                       f"{100 * lim['fresh_fraction']:.0f} % of them); the fastest neighbour pair or wall contact "
                       f"{lim['relative_speed']:.2f} m/s apart, so a CFL rule on relative speeds would "
-                      f"allow {lim['relative_dt_ms']:.3f} ms; real time needs <= {r['dt_ms']:.3f} ms per step")
+                      f"allow {lim['relative_dt_ms']:.3f} ms; the fastest closing in at {lim['closing_speed']:.2f} "
+                      f"m/s, {lim['closing_dt_ms']:.3f} ms; real time needs <= {r['dt_ms']:.3f} ms per step")
         print(f"after the runs: {load_line()}")
         return 0
     domain, _lock = take_domain_id()

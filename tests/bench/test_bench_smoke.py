@@ -96,11 +96,13 @@ def test_realtime_engine_times_the_engine_alone():
     assert rate and 0 < float(rate.group(1)) <= 310, text
     limits = re.search(rf"the fastest particle with a neighbour ({NUMBER}) m/s \(emitted in the last two steps in "
                        rf"({NUMBER}) % of them\); the fastest neighbour pair or wall contact ({NUMBER}) m/s apart, so a "
-                       rf"CFL rule on relative speeds would allow ({NUMBER}) ms; real time needs <= ({NUMBER}) ms", text)
+                       rf"CFL rule on relative speeds would allow ({NUMBER}) ms; the fastest closing in at ({NUMBER}) m/s, "
+                       rf"({NUMBER}) ms; real time needs <= ({NUMBER}) ms", text)
     assert limits, text
-    speed, fresh, relative, relative_dt, needs = (float(limits.group(k)) for k in range(1, 6))
+    speed, fresh, relative, relative_dt, close, close_dt, needs = (float(limits.group(k)) for k in range(1, 8))
     assert 6.0 < speed < 8.0 and 0 <= fresh <= 100, text  # the 7 m/s storey sets the step
     assert relative_dt == pytest.approx(min(4.0, 0.8 * 25.0 / relative), rel=2e-3) and needs == dt, text
+    assert 0 < close <= relative and close_dt == pytest.approx(min(4.0, 0.8 * 25.0 / close), rel=2e-3), text
 
 
 def test_realtime_engine_without_the_emitter_keeps_the_basin_water():
