@@ -68,7 +68,7 @@ def case_scene(solver: str = "wcsph", n_side: int | None = None, seconds: float 
     scene = Scene.load(CASE)
     if n_side is not None:
         scene = scene.with_overrides(_rescaled_geometry(scene, n_side))
-    return with_solver(scene, solver, pair_overrides(solver))
+    return scene.with_solver(solver, pair_overrides(solver))
 
 
 def pair_overrides(solver: str) -> dict:
@@ -77,31 +77,6 @@ def pair_overrides(solver: str) -> dict:
     if solver == "dfsph":
         values.update({f"dfsph.{name}": val for name, val in DFSPH_TOLERANCE.items()})
     return values
-
-
-def with_solver(scene, solver: str, overrides: dict | None = None):
-    """``scene`` run by ``solver``, with dotted ``overrides``; settings that only the old solver
-    declared are dropped (the new scene would reject them). An override the new scene does not
-    declare is an error: a renamed setting must not silently change the case."""
-    from fountain_sim.sph import Scene
-    from fountain_sim.sph.scene import component_settings
-
-    data = scene.to_dict()
-    data["solver"] = solver
-    keep = component_settings(solver, data["effects"], scene.has_emitter)
-    for key, val in (overrides or {}).items():
-        if key not in keep:
-            raise KeyError(f"{key} is not a setting of solver {solver!r} here (have: {', '.join(keep.keys())})")
-        section, sub = key.split(".", 1)
-        data.setdefault(section, {})[sub] = val
-    for section in list(data):
-        if isinstance(data[section], dict) and section != "emitter":
-            for sub in list(data[section]):
-                if f"{section}.{sub}" not in keep:
-                    del data[section][sub]
-            if not data[section]:
-                del data[section]
-    return Scene.from_dict(data, source=f"{scene.name} ({solver})")
 
 
 def _rescaled_geometry(scene, n_side: int) -> dict:

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from fountain_sim.bench.peers import ROOT, load_line, threads_text, update_readme, with_solver
+from fountain_sim.bench.peers import ROOT, load_line, threads_text, update_readme
 from fountain_sim.ros.domain import take_domain_id
 
 WORK = ROOT / "build" / "realtime"
@@ -57,7 +57,7 @@ def fountain_with(count: int, solver: str | None = None, cfl: float | None = Non
 
     base = Scene.load("fountain")
     if solver and solver != base.solver:
-        base = with_solver(base, solver)
+        base = base.with_solver(solver)
     data = base.to_dict()
     if cfl is not None:
         set_cfl(data, cfl)

@@ -244,6 +244,34 @@ class Scene:
                 data[key] = val
         return Scene.from_dict(data, source=self.name)
 
+    def with_solver(self, solver: Any, overrides: dict[str, Any] | None = None) -> "Scene":
+        """This scene run by ``solver``, with dotted ``overrides``: the settings only the old solver
+        declared are dropped (the new one would reject them: a WCSPH stiffness means nothing to DFSPH),
+        every other value stays. An override the new scene does not declare is an error, so a renamed
+        setting cannot silently leave a case unchanged."""
+        solver = _validate(SettingGroup([SOLVER_SETTING]), "solver", solver)
+        keep = component_settings(solver, self.effects, self.has_emitter)
+        for key in overrides or {}:
+            if key not in keep:
+                raise SceneError(key, f"is not a setting of solver {solver!r} in scene {self.name!r}",
+                                 ", ".join(keep.keys()))
+        data = self.to_dict()
+        data["solver"] = solver
+        for key, val in (overrides or {}).items():
+            section, sub = key.split(".", 1) if "." in key else (key, None)
+            if sub is None:
+                data[key] = val
+            else:
+                data.setdefault(section, {})[sub] = val
+        for section in list(data):
+            if isinstance(data[section], dict) and section != "emitter":
+                for sub in list(data[section]):
+                    if f"{section}.{sub}" not in keep:
+                        del data[section][sub]
+                if not data[section]:
+                    del data[section]
+        return Scene.from_dict(data, source=f"{self.name} ({solver})")
+
     def to_dict(self) -> dict:
         """The scene as a nested mapping (what ``from_dict`` reads back)."""
         data: dict[str, Any] = {"name": self.name, "description": self.description, "solver": self.solver,

@@ -188,14 +188,13 @@ def test_a_small_step_runs_on_one_thread(solver, layer, monkeypatch):
 
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.fail("this test needs numba to have at least 2 threads (NUMBA_NUM_THREADS)")
-    from fountain_sim.bench.peers import with_solver
     from fountain_sim.sph import simulation
 
     if layer == "omp":
         monkeypatch.setattr(simulation, "wakeups_are_slow", lambda: True)
-        scene = with_solver(Scene.load("hydrostatic_tank"), solver)
+        scene = Scene.load("hydrostatic_tank").with_solver(solver)
     else:  # the 125-particle tank
-        scene = with_solver(Scene.load("hydrostatic_tank"), solver, {"fluid.spacing": 0.06})
+        scene = Scene.load("hydrostatic_tank").with_solver(solver, {"fluid.spacing": 0.06})
     runs = []
     before = numba.get_num_threads()
     try:
@@ -219,9 +218,7 @@ def test_a_particle_without_neighbours_sets_the_step_by_its_own_reach():
     one spacing above the water, with neighbours, the same speed gets the CFL step, 0.4 spacing / 10 m/s
     (DFSPH: no speed of sound in it; the divergence solve, which runs before the step is chosen, slows
     the particle with neighbours a little, hence 2 %)."""
-    from fountain_sim.bench.peers import with_solver
-
-    sim = Simulation(with_solver(Scene.load("hydrostatic_tank"), "dfsph"))  # support 2 spacings, cfl 0.4
+    sim = Simulation(Scene.load("hydrostatic_tank").with_solver("dfsph"))  # support 2 spacings, cfl 0.4
     sim.step()
     s, cfl, sf = sim.spacing, sim.get("time.cfl"), sim.get("fluid.support_factor")
     top = int(np.argmax(sim.state.positions[:, 2]))

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fountain_sim.bench.peers import with_solver
 from fountain_sim.sph import Scene, Simulation
 from fountain_sim.sph.kernels import CUBIC, WENDLAND, kernel_grad_factor, kernel_gradients
 from fountain_sim.sph.pairs import FIXED_MAX, gradient_bound
@@ -15,7 +14,7 @@ from fountain_sim.sph.solvers.dfsph import dfsph_correct
 @pytest.fixture(scope="module")
 def tank():
     """The DFSPH tank after a few steps: fluid and wall neighbours, a cache filled by the solver."""
-    scene = with_solver(Scene.load("hydrostatic_tank"), "dfsph", {"fluid.spacing": 0.05})
+    scene = Scene.load("hydrostatic_tank").with_solver("dfsph", {"fluid.spacing": 0.05})
     sim = Simulation(scene)
     for _ in range(3):
         sim.step()
@@ -81,7 +80,7 @@ def test_pairs_too_far_apart_for_the_narrow_index_get_a_wide_one():
     again with an int32 index (an int16 one would wrap); the next step that fits narrows it back."""
     from fountain_sim.sph import pairs
 
-    scene = with_solver(Scene.load("hydrostatic_tank"), "dfsph", {"fluid.spacing": 0.05})
+    scene = Scene.load("hydrostatic_tank").with_solver("dfsph", {"fluid.spacing": 0.05})
     sim = Simulation(scene)
     sim.step()
     sim.update_neighbours()

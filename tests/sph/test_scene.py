@@ -107,3 +107,18 @@ def test_initial_fluid_larger_than_pool_is_a_clear_error():
     with pytest.raises(SceneError) as info:
         Simulation(scene)
     assert info.value.key == "particles.max_count"
+
+
+def test_with_solver_drops_only_the_old_solvers_settings():
+    fountain = Scene.load("fountain").with_overrides({"emitter.rate": 120.0, "fluid.stiffness": 90000.0})
+    dfsph = fountain.with_solver("dfsph", {"dfsph.density_tolerance": 0.0005})
+    assert dfsph.solver == "dfsph" and "fluid.stiffness" not in dfsph.settings()
+    assert dfsph.values["dfsph.density_tolerance"] == 0.0005 and dfsph.values["emitter.rate"] == 120.0
+    assert dfsph.values["fluid.viscosity"] == fountain.values["fluid.viscosity"]
+    assert dfsph.boundaries == fountain.boundaries and dfsph.effects == fountain.effects
+    back = dfsph.with_solver("wcsph")  # what DFSPH dropped comes back as WCSPH's default
+    assert back.values["fluid.stiffness"] == back.settings().get("fluid.stiffness").default
+    with pytest.raises(SceneError, match=r"fluid.stiffness: is not a setting of solver 'dfsph' in scene 'fountain'"):
+        fountain.with_solver("dfsph", {"fluid.stiffness": 1.0})
+    with pytest.raises(SceneError, match=r"solver: unknown value 'sph'.*allowed: wcsph \| dfsph \| none"):
+        fountain.with_solver("sph")
