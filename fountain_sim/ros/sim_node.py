@@ -87,6 +87,14 @@ NODE_SETTINGS = SettingGroup([
             maximum=int(os.environ.get("NUMBA_NUM_THREADS", os.cpu_count() or 1))),
 ])
 
+def engine_settings(scene) -> SettingGroup:
+    """The engine's parameters of a running scene: its solver (reset-only, so it can be chosen at launch:
+    ``-p solver:=dfsph``) and every setting of its components (``Scene.settings``)."""
+    from ..sph.scene import SOLVER_SETTING  # the engine loads with the first scene, not on importing this module
+
+    return SettingGroup([SOLVER_SETTING, *scene.settings()])
+
+
 #: The simulation never owes more than this much wall time of stepping: beyond it, it falls behind.
 #: Within it, a node that can keep up catches up after a stall (a burst of work on the other processes, a
 #: collection, a splash that takes more solver iterations), so simulated time keeps tracking wall time
@@ -189,7 +197,7 @@ class SimNode(params.SettingParameters, Node):
         self._cfg = {s.key: params.from_ros(s, given.pop(s.key)) if s.key in given else s.default
                      for s in NODE_SETTINGS}
         scene = self._scene_with_overrides(Scene.load(self._cfg["scene"]), given)
-        known = NODE_SETTINGS.keys() + scene.settings().keys()
+        known = NODE_SETTINGS.keys() + engine_settings(scene).keys()
         for name in given:
             self.get_logger().warning(f"{name}: set in the parameters, but not a parameter of this node or of "
                                       f"scene {scene.name!r}{suggestion(name, known)}; ignored")
@@ -214,7 +222,11 @@ class SimNode(params.SettingParameters, Node):
 
     # ------------------------------------------------------------------ parameters
     def _scene_with_overrides(self, scene, given: dict[str, Any]):
-        """``scene`` with the given engine values (consumed from ``given``), validated as the scene is."""
+        """``scene`` with the given engine values (consumed from ``given``), validated as the scene is;
+        a given ``solver`` first (``Scene.with_solver``: the old solver's own settings go, so that the
+        fountain's WCSPH stiffness does not stop it running DFSPH), then the settings of that solver's scene."""
+        if "solver" in given:
+            scene = scene.with_solver(params.from_ros(engine_settings(scene).get("solver"), given.pop("solver")))
         group = scene.settings()
         values = {k: params.from_ros(group.get(k), given.pop(k)) for k in list(given) if k in group}
         return scene.with_overrides(values) if values else scene
@@ -257,7 +269,8 @@ class SimNode(params.SettingParameters, Node):
 
         Read-only parameters cannot be changed or undeclared through rclpy's public API, yet a scene load
         must replace them; this one place uses rclpy's internal setter for that."""
-        group = scene.settings()
+        group = engine_settings(scene)
+        values = {"solver": scene.solver, **scene.values}
         with self._param_lock:
             self._syncing = True
             try:
@@ -268,7 +281,7 @@ class SimNode(params.SettingParameters, Node):
                 self._engine = group
                 changed, descriptors = [], {}
                 for s in group:
-                    p = params.to_parameter(s, scene.values[s.key])
+                    p = params.to_parameter(s, values[s.key])
                     if not self.has_parameter(s.key):
                         self.declare_parameter(s.key, p.value, params.descriptor(s, READ_ONLY_NOTE),
                                                ignore_override=True)

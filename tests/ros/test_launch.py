@@ -124,11 +124,12 @@ def test_one_node_dying_stops_the_other_and_duration_stops_both(spawn, tmp_path)
     with pytest.raises(ProcessLookupError):
         os.kill(nodes["fountain_bridge"], 0)
 
-    proc = spawn([LAUNCH, "--headless", "--scene", "jet", "--duration", "12", "--rerun", f"save:{tmp_path / 'b.rrd'}"],
-                 name="fountain")
+    proc = spawn([LAUNCH, "--headless", "--scene", "jet", "--solver", "dfsph", "--duration", "12", "--rerun",
+                  f"save:{tmp_path / 'b.rrd'}"], name="fountain")
     assert proc.popen.wait(timeout=300) == 0, proc.log()
     assert "fountain: --duration 12 s reached; stopping fountain_sim fountain_bridge" in proc.log()
     assert FIRST_CLOUD_LOG in proc.log() and (tmp_path / "b.rrd").stat().st_size > 0
+    assert "scene 'jet': solver dfsph" in proc.log()  # --solver: the node's solver parameter
 
 
 @pytest.mark.parametrize("args,message", [
@@ -138,6 +139,7 @@ def test_one_node_dying_stops_the_other_and_duration_stops_both(spawn, tmp_path)
     (["--headless", "--rerun", "spawn"], "--headless and --rerun spawn contradict each other"),
     (["--params-file", "/nonexistent.yaml"], "--params-file: cannot read '/nonexistent.yaml'"),
     (["--scene"], "--scene needs a value"),
+    (["--solver"], "--solver needs a value"),
 ])
 def test_bad_arguments_are_refused_before_anything_starts(args, message):
     done = subprocess.run([LAUNCH, *args], capture_output=True, text=True, timeout=60)

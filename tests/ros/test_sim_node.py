@@ -149,6 +149,32 @@ def test_parameters_set_as_ros2_param_does(start_sim, ros):
     assert proc.alive()
 
 
+def test_the_solver_is_chosen_at_launch_and_fixed_while_the_scene_runs(start_sim, ros):
+    """-p solver:=dfsph runs the fountain with DFSPH: WCSPH's own settings (the scene's stiffness) go, the
+    others stay, and the parameter is read-only from then on; a scene load shows that scene's solver."""
+    proc = start_sim("-p", "solver:=dfsph", "-p", "emitter.rate:=120")
+    stats = ros.collect(SimStats, STATS_TOPIC, RELIABLE)
+    assert ros.spin_until(lambda: stats and stats[-1].solver == "dfsph", timeout=60), proc.log()
+    assert stats[-1].solver_iterations >= 2  # DFSPH's constant-density solve runs at least 2
+    names = ros.list_params(NODE)
+    assert "solver" in names and "dfsph.density_tolerance" in names and "fluid.stiffness" not in names
+    assert ros.get_param(NODE, "solver") == "dfsph" and ros.get_param(NODE, "emitter.rate") == 120.0
+    (solver,) = ros.describe(NODE, ["solver"])
+    assert solver.read_only and "wcsph" in solver.additional_constraints
+    refused = ros.set_param(NODE, "solver", "wcsph")
+    assert not refused.successful and refused.reason.startswith("solver: is read-only"), refused.reason
+    assert ros.get_param(NODE, "solver") == "dfsph" and proc.alive()
+    loaded = ros.call(LoadScene, f"{NODE}/load_scene", LoadScene.Request(name="jet"))
+    assert loaded.success, loaded.message
+    assert ros.get_param(NODE, "solver") == "none" and "dfsph.density_tolerance" not in ros.list_params(NODE)
+    proc.signal(signal.SIGTERM)
+    assert proc.popen.wait(timeout=30) == 0, proc.log()
+
+    proc = start_sim("-p", "solver:=sph", wait=False)
+    assert proc.popen.wait(timeout=120) == 2
+    assert "solver: unknown value 'sph'; did you mean 'wcsph'? (allowed: wcsph | dfsph | none)" in proc.log()
+
+
 def test_services_pause_reset_and_scene_loading(start_sim, ros, tmp_path):
     proc = start_sim("-p", "scene:=jet")
     stats = ros.collect(SimStats, STATS_TOPIC, RELIABLE)
