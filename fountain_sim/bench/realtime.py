@@ -209,11 +209,11 @@ def realtime_run(listener: Listener, count: int, solver: str | None, threads: in
 
 
 def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, cfl: float | None = None,
-               emit: bool = True, limits: bool = True) -> dict:
+               emit: bool = True) -> dict:
     """The engine alone (no node, no ROS) on the same fountain: after one lifetime, ``steps`` steps
     timed in this process; ms per step, mean dt, the real-time factor it could reach and the stages,
     particles emitted per simulated second, and at the end how many particles were emitted ones and how
-    many had no fluid or wall neighbour; then (``limits``) what sizes its step (``step_limits``).
+    many had no fluid or wall neighbour; then what sizes its step (``step_limits``).
     ``emit=False``: the same basin water with the emitter at rate 0 (what the spray costs is the rest)."""
     import numba
 
@@ -238,7 +238,7 @@ def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, c
            "emitted": int((sim.pool.arrays["kind"][:n] == EMITTED).sum()),
            "isolated": int(((nl.count[:n] == 0) & (nl.wall_count[:n] == 0)).sum()),
            "emitted_per_s": (sim.stats()["emitted"] - e0) / (sim.time - s0)}
-    if limits and nl is not None:
+    if nl is not None:
         out["limits"] = step_limits(sim, max(steps // 5, 20))
     return out
 
@@ -257,7 +257,7 @@ def step_limits(sim, steps: int) -> dict:
     from fountain_sim.sph.invariants import refresh_density
     from fountain_sim.sph.state import EMITTED
 
-    def closing(x, v, xj, vj):
+    def pair_speeds(x, v, xj, vj):
         """Relative speeds |v - vj| and closing speeds max(-(v - vj).(x - xj) / |x - xj|, 0) of pairs."""
         d, dv = x - xj, v - vj
         r = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
@@ -282,7 +282,7 @@ def step_limits(sim, steps: int) -> dict:
             listed = np.arange(rows.shape[1])[None, :] < counts[:, None]
             i, j = np.nonzero(listed)[0], rows[:n][listed]
             if i.size:  # walls are static: vj None
-                r_ij, c_ij = closing(x[i], v[i], xj[j], np.zeros((i.size, 3)) if vj is None else vj[j])
+                r_ij, c_ij = pair_speeds(x[i], v[i], xj[j], np.zeros((i.size, 3)) if vj is None else vj[j])
                 rel.append(float(r_ij.max()))
                 close.append(float(c_ij.max()))
         relative.append(max(rel))

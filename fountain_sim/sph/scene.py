@@ -257,12 +257,6 @@ class Scene:
                                  ", ".join(keep.keys()))
         data = self.to_dict()
         data["solver"] = solver
-        for key, val in (overrides or {}).items():
-            section, sub = key.split(".", 1) if "." in key else (key, None)
-            if sub is None:
-                data[key] = val
-            else:
-                data.setdefault(section, {})[sub] = val
         for section in list(data):
             if isinstance(data[section], dict) and section != "emitter":
                 for sub in list(data[section]):
@@ -270,7 +264,8 @@ class Scene:
                         del data[section][sub]
                 if not data[section]:
                     del data[section]
-        return Scene.from_dict(data, source=f"{self.name} ({solver})")
+        scene = Scene.from_dict(data, source=f"{self.name} ({solver})")
+        return scene.with_overrides(overrides) if overrides else scene
 
     def to_dict(self) -> dict:
         """The scene as a nested mapping (what ``from_dict`` reads back)."""
