@@ -53,6 +53,12 @@ CORE_SETTINGS = (
     Setting("time.cfl", "float", 0.4, "CFL factor: dt <= cfl * spacing / (sound speed + max speed)",
             minimum=1e-3, maximum=1.0),
     Setting("time.dt_max", "float", 0.002, "largest time step", unit="s", minimum=1e-7, maximum=0.1),
+    Setting("time.step_speed", "str", "particle",
+            "the speed the CFL condition divides by: particle (the fastest particle with a fluid or wall "
+            "neighbour) or closing (the fastest speed at which a fluid or wall pair closes in, so that jets "
+            "leaving a nozzle and spray flying apart take longer steps); either way a particle may move at "
+            "most (support_factor - 1 - cfl) spacings a step towards ones not yet its neighbours",
+            choices=("particle", "closing")),
 )
 
 SOLVER_SETTING = Setting("solver", "str", "wcsph", "pressure solver", choices=tuple(SOLVERS), live=False)

@@ -122,6 +122,31 @@ def _max_norms(v, a, n, count, wall_count, split):
 
 
 @njit(cache=True, parallel=True)
+def _closing_speed(pos, vel, n, nbr, count, bpos, wnbr, wall_count):
+    """The fastest speed [m/s] at which a neighbour pair closes in, max(-(v_i - v_j).(x_i - x_j) / r_ij, 0),
+    over this step's fluid pairs and each particle's wall neighbours (at rest)."""
+    best = 0.0  # the largest squared closing speed
+    for i in prange(n):
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
+        for k in range(count[i]):
+            j = nbr[i, k]
+            d0, d1, d2 = xi - pos[j, 0], yi - pos[j, 1], zi - pos[j, 2]
+            dot = (ui - vel[j, 0]) * d0 + (vi - vel[j, 1]) * d1 + (wi - vel[j, 2]) * d2
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            if dot < 0.0 and r2 > 0.0:
+                best = max(best, dot * dot / r2)
+        for k in range(wall_count[i]):
+            b = wnbr[i, k]
+            d0, d1, d2 = xi - bpos[b, 0], yi - bpos[b, 1], zi - bpos[b, 2]
+            dot = ui * d0 + vi * d1 + wi * d2
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            if dot < 0.0 and r2 > 0.0:
+                best = max(best, dot * dot / r2)
+    return math.sqrt(best)
+
+
+@njit(cache=True, parallel=True)
 def _fill3(a, n, x, y, z):
     """a[:n] = (x, y, z)."""
     for i in prange(n):
@@ -317,7 +342,13 @@ class Simulation:
         neighbour this step; one without any (spray) is at least a support radius h from everything,
         so it may move (support_factor - 1 - cfl) spacings (at least cfl spacings) in the step and a
         neighbour coming at it cfl spacings: they still end at least a spacing apart, and its next step
-        sees the pair (the corner spray that set the peer dam break's step)."""
+        sees the pair (the corner spray that set the peer dam break's step).
+
+        ``time.step_speed: closing`` takes the fastest speed at which a neighbour pair closes in
+        (fluid pairs, and wall neighbours at rest) instead: a pair moving apart or side by side changes
+        no density (d rho_i/dt = sum_j m_j v_ij . grad W_ij), so jets leaving a nozzle and spray flying
+        apart are not held to the step of their speed. Every particle then keeps the lone particle's
+        bound, (support_factor - 1 - cfl) spacings a step, for the ones not yet its neighbours."""
         v, st = self.values, self.pool
         dt = v["time.dt_max"]
         nl = self.neighbours
@@ -326,10 +357,16 @@ class Simulation:
         vmax, vfree, amax = _max_norms(st.arrays["velocity"], st.arrays["acceleration"], st.n, count, wall_count,
                                        split)
         cfl = v["time.cfl"]
+        lone = max(v["fluid.support_factor"] - 1.0 - cfl, cfl) * self.spacing  # [m] a step, unseen neighbours
+        if split and v["time.step_speed"] == "closing":
+            a = st.arrays
+            vfree = max(vmax, vfree)
+            vmax = _closing_speed(a["position"], a["velocity"], st.n, nl.nbr, nl.count, self.walls.position,
+                                  nl.wall_nbr, nl.wall_count)
         if sound_speed + vmax > 0.0:
             dt = min(dt, cfl * self.spacing / (sound_speed + vmax))
         if vfree > 0.0:
-            dt = min(dt, max(v["fluid.support_factor"] - 1.0 - cfl, cfl) * self.spacing / vfree)
+            dt = min(dt, lone / vfree)
         if amax > 0.0:
             dt = min(dt, FORCE_FACTOR * math.sqrt(self.spacing / amax))
         for effect in self.effects:

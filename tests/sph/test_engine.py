@@ -229,3 +229,32 @@ def test_a_particle_without_neighbours_sets_the_step_by_its_own_reach():
         sim.pool.arrays["velocity"][lone] = [10.0, 0.0, 0.0]
         dt = sim.step()
         assert dt == pytest.approx(reach * s / 10.0, rel=rel), where
+
+
+def test_the_closing_speed_rule_sizes_the_step_by_pairs_that_close_in():
+    """``time.step_speed: closing``: a block gliding as one at 5 m/s, whose pairs close in at no speed, may
+    move the lone particle's (support_factor - 1 - cfl) spacings a step, where the particle rule holds it
+    to cfl spacings; two of its particles driven at each other at 1 m/s each set cfl spacing / 2 m/s; a
+    block spreading out, every pair moving apart, gets the lone bound at its fastest particle's speed."""
+    block = {"name": "glide", "domain": {"min": [-1.0, -1.0, -1.0], "max": [1.0, 1.0, 1.0]}, "solver": "dfsph",
+             "fluid": {"spacing": 0.05}, "time": {"dt_max": 0.1},
+             "fluid_blocks": [{"type": "box", "min": [0.0, 0.0, 0.0], "max": [0.3, 0.3, 0.3]}]}
+    s, cfl, sf = 0.05, 0.4, 2.0
+    for rule, reach in (("particle", cfl), ("closing", sf - 1.0 - cfl)):
+        sim = Simulation(Scene.from_dict({**block, "time": {"dt_max": 0.1, "step_speed": rule}}))
+        sim.update_neighbours()
+        sim.compute_density()
+        a, n = sim.pool.arrays, sim.pool.n
+        a["velocity"][:n] = [5.0, 0.0, 0.0]
+        a["acceleration"][:n] = 0.0
+        assert sim.choose_dt(0.0) == pytest.approx(reach * s / 5.0, rel=1e-12), rule
+        i = int(np.argmin(np.linalg.norm(a["position"][:n] - [0.15, 0.15, 0.15], axis=1)))
+        j = int(sim.neighbours.nbr[i, 0])
+        d = (a["position"][j] - a["position"][i]) / np.linalg.norm(a["position"][j] - a["position"][i])
+        a["velocity"][:n] = 0.0
+        a["velocity"][i], a["velocity"][j] = d, -d  # 1 m/s each, along the line between them
+        expected = cfl * s / (2.0 if rule == "closing" else 1.0)
+        assert sim.choose_dt(0.0) == pytest.approx(expected, rel=1e-9), rule
+        a["velocity"][:n] = 2.0 * (a["position"][:n] - [0.15, 0.15, 0.15])  # spreading out: no pair closes in
+        fastest = np.linalg.norm(a["velocity"][:n], axis=1).max()
+        assert sim.choose_dt(0.0) == pytest.approx(reach * s / fastest, rel=1e-9), rule
