@@ -88,13 +88,15 @@ def test_coincident_emission_without_clearance_pauses_cleanly(solver):
 
 
 # ------------------------------------------------------------------------------ 2. fast jet
-def test_30_m_s_jet_into_a_shallow_basin(solver):
+@pytest.mark.parametrize("step_speed", ["particle", "closing"])
+def test_30_m_s_jet_into_a_shallow_basin(solver, step_speed):
     """A 30 m/s jet falls back into a basin 5 cm deep at 30 m/s: 1.5 x the fluid's speed of sound.
     Gravity is 30 g so that it falls back within 0.2 s of flight (at 1 g it would need a 46 m drop).
     Splashes may fly over the rim and off the 3 m wide scene (the clamp takes them at its side faces),
     but nothing tunnels: nothing gets below the floor and basin floor (z = 0) or into the nozzle."""
     sim = fountain(solver, **{"emitter.speeds": [30.0], "emitter.spread": 0.5, "gravity": [0.0, 0.0, -300.0],
-                              "fluid_blocks": [{"type": "basin", "depth": 0.05}], "domain.max": [1.5, 1.5, 2.0]})
+                              "fluid_blocks": [{"type": "basin", "depth": 0.05}], "domain.max": [1.5, 1.5, 2.0],
+                              "time.step_speed": step_speed})
     inv = checked(sim, density_bound=1.0, clamp=False)
     nozzle = next(b for b in sim.scene.boundaries if b["type"] == "nozzle")
     top, radius = nozzle["position"][2], nozzle["radius"]
@@ -116,7 +118,9 @@ def test_30_m_s_jet_into_a_shallow_basin(solver):
 def controller_bound(sim) -> float:
     """The CFL bound of the next step [s], from the state before it: cfl spacings at c + the fastest
     particle that has a neighbour, and (support_factor - 1 - cfl) spacings (at least cfl) at the
-    fastest that has none (``Simulation.choose_dt``), counted on the neighbours the step will find."""
+    fastest that has none (``Simulation.choose_dt``), counted on the neighbours the step will find; with
+    ``time.step_speed: closing``, cfl spacings at c + the fastest closing speed of a fluid or wall pair and
+    the lone bound at the fastest particle."""
     refresh_density(sim)  # the neighbours of these positions, as the step finds them again
     c, cfl, s = sim.solver.sound_speed(), sim.get("time.cfl"), sim.spacing
     n, nl = sim.pool.n, sim.neighbours
@@ -124,6 +128,17 @@ def controller_bound(sim) -> float:
     free = (nl.count[:n] == 0) & (nl.wall_count[:n] == 0)
     vmax = float(speed[~free].max()) if (~free).any() else 0.0
     vfree = float(speed[free].max()) if free.any() else 0.0
+    if sim.get("time.step_speed") == "closing":  # the fastest pair closing in; every particle the lone bound
+        x, v = sim.pool.arrays["position"][:n], sim.pool.arrays["velocity"][:n]
+        vfree, vmax = float(speed.max()), 0.0
+        for rows, counts, xj, vj in ((nl.nbr, nl.count[:n], x, v), (nl.wall_nbr, nl.wall_count[:n],
+                                                                     sim.walls.position, None)):
+            i = np.repeat(np.arange(n), counts)
+            j = rows[:n][np.arange(rows.shape[1])[None, :] < counts[:, None]]
+            d = x[i] - xj[j]
+            dot = np.einsum("ij,ij->i", v[i] - (0.0 if vj is None else v[j]), d)
+            close = -dot / np.linalg.norm(d, axis=1)
+            vmax = max(vmax, float(close.max()) if close.size else 0.0)
     bound = cfl * s / (c + vmax) if c + vmax > 0 else math.inf
     if vfree > 0:
         bound = min(bound, max(sim.get("fluid.support_factor") - 1 - cfl, cfl) * s / vfree)
@@ -171,11 +186,13 @@ def test_emission_never_compresses_the_fluid(solver):
     assert fresh_seen > 20
 
 
-def test_a_step_ten_times_too_large_is_capped(solver):
+@pytest.mark.parametrize("step_speed", ["particle", "closing"])
+def test_a_step_ten_times_too_large_is_capped(solver, step_speed):
     """dt_max 10x the step the controller takes in the running fountain: the steps stay within its
-    CFL bound and the fountain runs clean. DFSPH chooses its step after the divergence solve
-    (SPlisHSPlasH's order), so its bound is from the velocities that solve leaves."""
-    sim = fountain(solver)
+    CFL bound and the fountain runs clean, with either speed the CFL condition takes. DFSPH chooses its
+    step after the divergence solve (SPlisHSPlasH's order), so its bound is from the velocities that
+    solve leaves."""
+    sim = fountain(solver, **{"time.step_speed": step_speed})
     inv = checked(sim, density_bound=FOUNTAIN_DENSITY)
     run(sim, 0.1, inv)
     sim.set("time.dt_max", min(10.0 * sim.stats()["dt"], sim.settings().get("time.dt_max").maximum))
