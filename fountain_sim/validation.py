@@ -58,10 +58,11 @@ class RunConfig:
     duration: float | None = None   # simulated seconds (case default when None)
     wall_gap: float | None = None   # ``fluid.wall_gap``, in particle spacings
     sweep: str | None = None        # ``dfsph.sweep`` (gauss_seidel | jacobi), DFSPH only
+    step_speed: str | None = None   # ``time.step_speed`` (particle | closing)
 
     def label(self) -> str:
         parts = [self.solver]
-        for key in ("spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep"):
+        for key in ("spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "step_speed"):
             val = getattr(self, key)
             if val is not None:
                 parts.append(f"{key}={val:g}" if isinstance(val, float) else f"{key}={val}")
@@ -205,7 +206,7 @@ def scene_for(case: str, config: RunConfig | None = None) -> Scene:
     """The case's scene with the config's overrides, validated like any scene.
 
     spacing, kernel, wall_gap: ``fluid.spacing``, ``fluid.kernel``, ``fluid.wall_gap``. stiffness:
-    ``fluid.stiffness`` (WCSPH). sweep: ``dfsph.sweep`` (DFSPH).
+    ``fluid.stiffness`` (WCSPH). sweep: ``dfsph.sweep`` (DFSPH). step_speed: ``time.step_speed``.
     cfl: ``set_cfl`` (``time.cfl``, and ``time.dt_max`` scaled with it).
     solver 'dfsph' drops the WCSPH-only settings and replaces artificial viscosity (keyed to a sound
     speed DFSPH does not have) by the Laplacian viscosity it amounts to,
@@ -236,6 +237,8 @@ def scene_for(case: str, config: RunConfig | None = None) -> Scene:
         if c.solver != "dfsph":
             raise ValueError("sweep applies to solver 'dfsph' only")
         d.setdefault("dfsph", {})["sweep"] = c.sweep
+    if c.step_speed is not None:
+        d.setdefault("time", {})["step_speed"] = c.step_speed
     spacing = fluid.get("spacing", 0.02)
     if c.cfl is not None:
         set_cfl(d, c.cfl)

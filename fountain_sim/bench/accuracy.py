@@ -62,11 +62,13 @@ def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
         runs.append(("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, kernel="wendland")))
         runs.append(("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, wall_gap=0.0)))
     runs.append(("dam_break", RunConfig("dfsph", spacing=base_dam, cfl=0.4, sweep="gauss_seidel")))
+    runs += [("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, step_speed="closing")) for solver in solvers]
     runs += [("dam_break", RunConfig("wcsph", spacing=base_dam, cfl=0.4, stiffness=b)) for b in (35000.0, 560000.0)]
     runs += [("jet", RunConfig("none", cfl=c)) for c in (0.1, 0.2, 0.4, 0.8)]
     for solver in solvers:
         runs.append(("fountain", RunConfig(solver, cfl=0.4)))
         runs.append(("fountain", RunConfig(solver, spacing=0.04, cfl=0.4)))
+    runs.append(("fountain", RunConfig("dfsph", cfl=0.4, step_speed="closing")))
     return runs
 
 
@@ -103,7 +105,8 @@ def run_sweep(runs, progress: bool = True) -> list:
 
 
 # ---------------------------------------------------------------------------------- outputs
-COLUMNS = ("case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "density_error_mean",
+COLUMNS = ("case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "step_speed",
+           "density_error_mean",
            "density_error_max", "pressure_profile_error", "front_rms_error", "apex_error", "mass_balance_error",
            "wall_per_sim_s", "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations", "particles",
            "wall_s", "simulated_s")
@@ -189,8 +192,10 @@ def write_plot(results, path: Path) -> None:
 
 
 def _at_defaults(config) -> bool:
-    """Whether a run keeps the case's kernel, stiffness, wall gap and sweep (the knobs varied one at a time)."""
-    return config.kernel is None and config.stiffness is None and config.wall_gap is None and config.sweep is None
+    """Whether a run keeps the case's kernel, stiffness, wall gap, sweep and step speed (the knobs varied one at
+    a time)."""
+    return (config.kernel is None and config.stiffness is None and config.wall_gap is None and config.sweep is None
+            and config.step_speed is None)
 
 
 def _series(results, case: str, solver: str) -> list:
@@ -237,7 +242,8 @@ def _knob_prices(results, knob: str, value, with_: str, without: str) -> list[st
     """Each run with the knob (a ``RunConfig`` field) at ``value`` against the run at the same spacing
     and CFL at the defaults; ``with_`` / ``without`` name the default and the value in the text."""
     keys = {"hydrostatic": ("pressure_profile_error", "tank p-profile error"),
-            "dam_break": ("front_rms_error", "dam-break front RMS")}
+            "dam_break": ("front_rms_error", "dam-break front RMS"),
+            "fountain": ("apex_error", "fountain storey-apex error")}
     out = []
     for r in results:
         if getattr(r.config, knob) != value or r.case not in keys:
@@ -249,7 +255,8 @@ def _knob_prices(results, knob: str, value, with_: str, without: str) -> list[st
             key, what = keys[r.case]
             out.append(f"{r.config.solver.upper()} {what} {b.errors[key]:.3g} {with_} against {r.errors[key]:.3g} "
                        f"{without}, at {b.wall_per_sim_s:.3g} against {r.wall_per_sim_s:.3g} s/s and {b.steps} "
-                       f"against {r.steps} steps (spacing {r.config.spacing:g} m)")
+                       f"against {r.steps} steps (" + (f"spacing {r.config.spacing:g} m" if r.config.spacing
+                                                        is not None else "the scene's spacing") + ")")
     return out
 
 
@@ -306,6 +313,10 @@ def _reading(results) -> list[str]:
     if sweeps:
         out.append("- The constant-density solve's iteration (`dfsph.sweep`, default jacobi as SPlisHSPlasH's; "
                    "gauss_seidel): " + "; ".join(sweeps) + ".")
+    speeds = _knob_prices(results, "step_speed", "closing", "with the particle speed", "with closing speeds")
+    if speeds:
+        out.append("- The speed the CFL condition takes (`time.step_speed`, default particle: the fastest particle "
+                   "with a neighbour; closing: the fastest pair closing in): " + "; ".join(speeds) + ".")
     jet = [r for r in results if r.case == "jet"]
     if jet:
         rs = sorted(jet, key=lambda r: r.config.cfl or 0)
@@ -344,14 +355,15 @@ def markdown(results, command: str, seconds: float) -> str:
                   "series at CFL 0.4):", "", "| case | error | solver | order | errors |",
                   "| --- | --- | --- | --- | --- |"] + orders
     lines += ["", "<details><summary>Every run</summary>", "",
-              "| case | solver | spacing | cfl | kernel | stiffness | wall gap | sweep | density err mean | "
+              "| case | solver | spacing | cfl | kernel | stiffness | wall gap | sweep | step speed | density err mean | "
               "density err max | p-profile err | front RMS [a] | apex err | s/s | ms/step | particle-steps/s | steps | "
               "iterations |",
-              "| " + " | ".join(["---"] * 18) + " |"]
+              "| " + " | ".join(["---"] * 19) + " |"]
     for r in results:
         row = r.row()
         lines.append("| " + " | ".join(_fmt(row.get(k)) for k in (
-            "case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "density_error_mean",
+            "case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "step_speed",
+            "density_error_mean",
             "density_error_max", "pressure_profile_error", "front_rms_error", "apex_error", "wall_per_sim_s",
             "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations")) + " |")
     lines += ["", "</details>"]
