@@ -47,11 +47,12 @@ HOLD_CLOUD_HZ = 29.0
 
 
 @functools.lru_cache(maxsize=None)  # the bisection asks for a count's fountain before it runs it
-def fountain_with(count: int, solver: str | None = None, cfl: float | None = None) -> tuple[Path, int]:
+def fountain_with(count: int, solver: str | None = None, cfl: float | None = None,
+                  step_speed: str | None = None) -> tuple[Path, int]:
     """A fountain scene file whose basin water plus steady spray is about ``count`` particles (run by
     ``solver`` with its default settings, else the scene's own); ``cfl`` sets ``time.cfl`` and scales
-    ``time.dt_max`` with it, as the accuracy sweep does (``validation.set_cfl``). Returns (path,
-    particles at start)."""
+    ``time.dt_max`` with it, as the accuracy sweep does (``validation.set_cfl``); ``step_speed`` sets
+    ``time.step_speed``. Returns (path, particles at start)."""
     from fountain_sim.sph import Scene, Simulation
     from fountain_sim.validation import set_cfl
 
@@ -61,6 +62,8 @@ def fountain_with(count: int, solver: str | None = None, cfl: float | None = Non
     data = base.to_dict()
     if cfl is not None:
         set_cfl(data, cfl)
+    if step_speed is not None:
+        data.setdefault("time", {})["step_speed"] = step_speed
     emitted = int(data["emitter"].get("rate", 300.0) * data["particles"]["lifetime"])
     depth0 = data["fluid_blocks"][0]["depth"]
     per_metre = Simulation(base).initial_count / depth0
@@ -69,7 +72,7 @@ def fountain_with(count: int, solver: str | None = None, cfl: float | None = Non
     data["fluid_blocks"][0]["depth"] = depth
     basin = next(b for b in data["boundaries"] if b["type"] == "basin")
     basin["height"] = max(basin["height"], depth + 0.05)
-    tag = f"{count}_{base.solver}" + (f"_cfl{cfl:g}" if cfl is not None else "")
+    tag = f"{count}_{base.solver}" + (f"_cfl{cfl:g}" if cfl is not None else "") + (f"_{step_speed}" if step_speed else "")
     data["name"] = f"fountain_{tag}"
     data["description"] = f"fountain with {depth:.3f} m of water in the basin (fountain_bench realtime)"
     data["particles"]["max_count"] = 2 * count + emitted + 1000  # room for the water while it is counted
@@ -175,9 +178,9 @@ def startup(listener: Listener, threads: int) -> float:
 
 
 def realtime_run(listener: Listener, count: int, solver: str | None, threads: int, window_s: float,
-                 bridge: bool, cfl: float | None = None) -> dict:
+                 bridge: bool, cfl: float | None = None, step_speed: str | None = None) -> dict:
     """Run the node (and bridge) on the fountain of about ``count`` particles; measure a window."""
-    path, initial = fountain_with(count, solver, cfl)
+    path, initial = fountain_with(count, solver, cfl, step_speed)
     listener.clear()
     procs = [launch(node_argv(str(path), threads), WORK / f"node_{count}.log")]
     rrd = WORK / f"bridge_{count}.rrd"
@@ -209,7 +212,7 @@ def realtime_run(listener: Listener, count: int, solver: str | None, threads: in
 
 
 def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, cfl: float | None = None,
-               emit: bool = True) -> dict:
+               emit: bool = True, step_speed: str | None = None) -> dict:
     """The engine alone (no node, no ROS) on the same fountain: after one lifetime, ``steps`` steps
     timed in this process; ms per step, mean dt, the real-time factor it could reach and the stages,
     particles emitted per simulated second, and at the end how many particles were emitted ones and how
@@ -221,7 +224,7 @@ def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, c
     from fountain_sim.sph.state import EMITTED
 
     numba.set_num_threads(threads or numba.config.NUMBA_NUM_THREADS)
-    scene = Scene.load(str(fountain_with(count, solver, cfl)[0]))
+    scene = Scene.load(str(fountain_with(count, solver, cfl, step_speed)[0]))
     sim = Simulation(scene if emit else scene.with_overrides({"emitter.rate": 0.0}))
     sim.advance(EMITTER_LIFETIME_S)
     stages: dict[str, float] = {}
@@ -323,6 +326,8 @@ def main(argv: list[str]) -> int:
                         "(its default settings) instead of the scene's own")
     parser.add_argument("--cfl", type=float, help="the time-step factor time.cfl (the scene's: 0.4), with "
                         "time.dt_max scaled by cfl / 0.4: an accuracy knob whose price the accuracy sweep measures")
+    parser.add_argument("--step-speed", choices=("particle", "closing"), help="the speed the CFL condition "
+                        "takes (time.step_speed; the scene's: particle): an accuracy knob the accuracy sweep prices")
     parser.add_argument("--refine", type=int, default=2, help="after the ascending counts, this many bisections "
                         "between the largest count that held and the first that did not")
     parser.add_argument("--no-bridge", action="store_true", help="run the node alone")
@@ -336,7 +341,8 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.quick:
         args.counts, args.window, args.startup_runs = [3000], 2.0, 1
-    what = (args.solver or "its own solver") + (f", cfl {args.cfl:g}" if args.cfl is not None else "")
+    what = (args.solver or "its own solver") + (f", cfl {args.cfl:g}" if args.cfl is not None else "") + \
+        (f", step speed {args.step_speed}" if args.step_speed else "")
     if args.no_emitter and not args.engine:
         parser.error("--no-emitter needs --engine")
     from fountain_sim.sph import Scene
@@ -348,7 +354,7 @@ def main(argv: list[str]) -> int:
               f"{threads_text(args.threads)}; {load_line()}")
         for count in args.counts:
             r = engine_run(count, args.solver, args.threads, steps=100 if args.quick else 500, cfl=args.cfl,
-                           emit=not args.no_emitter)
+                           emit=not args.no_emitter, step_speed=args.step_speed)
             stages = ", ".join(f"{k} {v:.3f}" for k, v in r["stages_ms"].items() if v >= 0.0005)
             print(f"{count:>6}: {r['particles']} particles ({r['emitted']} emitted, {r['isolated']} without a "
                   f"neighbour), {r['ms_per_step']:.3f} ms/step, dt {r['dt_ms']:.3f} ms, "
@@ -382,7 +388,8 @@ def main(argv: list[str]) -> int:
 
         def run(count: int) -> dict | None:
             try:
-                r = realtime_run(listener, count, args.solver, args.threads, args.window, bridge, args.cfl)
+                r = realtime_run(listener, count, args.solver, args.threads, args.window, bridge, args.cfl,
+                                 args.step_speed)
             except RuntimeError as e:
                 print(f"{count:>6} failed: {e}")
                 return None
@@ -401,7 +408,7 @@ def main(argv: list[str]) -> int:
             def holds(count: int) -> bool | None:
                 # the basin water comes in whole layers: a count whose fountain is one already run has
                 # nothing between it and its neighbour
-                if fountain_with(count, args.solver, args.cfl)[1] in {r["initial"] for r in rows}:
+                if fountain_with(count, args.solver, args.cfl, args.step_speed)[1] in {r["initial"] for r in rows}:
                     return None
                 r = run(count)
                 return None if r is None else r["holds"]
@@ -425,7 +432,7 @@ def main(argv: list[str]) -> int:
         lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {r['emitted_per_s']:.0f} | "
                   f"{'yes' if r['holds'] else 'no'} |" for r in rows]
         lines += ["", f"- {summary}", f"- start-up, launch to first cloud (cache warm): {starts[-1]:.2f} s"]
-        cfl = f"-cfl{args.cfl:g}" if args.cfl is not None else ""
+        cfl = (f"-cfl{args.cfl:g}" if args.cfl is not None else "") + (f"-{args.step_speed}" if args.step_speed else "")
         update_readme(f"realtime-{args.solver or 'scene'}-t{args.threads}{cfl}", lines)
     return 0 if rows else 1
 

@@ -127,6 +127,9 @@ def test_realtime_fountain_scene_follows_the_count_and_cfl():
     assert 1000 < initial < 3000  # the basin water; the steady spray (300/s x 4 s) makes up the rest
     plain = Scene.load(str(fountain_with(3000, "dfsph")[0])).values
     assert plain["time.cfl"] == base["time.cfl"] and plain["time.dt_max"] == base["time.dt_max"]
+    assert plain["time.step_speed"] == base["time.step_speed"] == "particle"
+    closing = Scene.load(str(fountain_with(3000, "dfsph", step_speed="closing")[0])).values
+    assert closing["time.step_speed"] == "closing" and closing["time.cfl"] == base["time.cfl"]
 
 
 def test_readme_blocks_of_other_commands_stay(tmp_path):
