@@ -252,19 +252,15 @@ def step_limits(sim, steps: int) -> dict:
     fastest particle with a fluid or wall neighbour (the speed ``Simulation.choose_dt`` divides by), how
     often that was a particle emitted in the last two steps, the largest relative speed of a neighbour
     pair (fluid pairs, and a particle against its static wall neighbours) and the largest speed at which
-    such a pair closes in (the relative velocity along the line between them, where it shortens it: the
-    jets leave the nozzle's wall and each other at speed). Each is the speed a CFL rule would size the
-    step by, with the solver's sound speed added as ``choose_dt`` adds it; a rule on pairs would still
-    have to bound how far a particle moves towards one not yet its neighbour (the lone-particle limit of
-    ``choose_dt``: (support_factor - 1 - cfl) spacings a step). Speeds are medians over the steps [m/s]."""
+    such a pair closes in (``time.step_speed: closing``'s speed, ``simulation._closing_speed``: the jets
+    leave the nozzle's wall and each other at speed). Each is the speed a CFL rule would size the
+    step by, with the solver's sound speed added as ``choose_dt`` adds it; a rule on pairs must still
+    bound how far a particle moves towards one not yet its neighbour, as the closing rule does (the
+    lone-particle limit, (support_factor - 1 - cfl) spacings a step). Speeds are medians over the steps
+    [m/s]."""
     from fountain_sim.sph.invariants import refresh_density
+    from fountain_sim.sph.simulation import _closing_speed
     from fountain_sim.sph.state import EMITTED
-
-    def pair_speeds(x, v, xj, vj):
-        """Relative speeds |v - vj| and closing speeds max(-(v - vj).(x - xj) / |x - xj|, 0) of pairs."""
-        d, dv = x - xj, v - vj
-        r = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
-        return np.linalg.norm(dv, axis=1), np.maximum(-np.einsum("ij,ij->i", dv, d) / r, 0.0)
 
     cfl_speed, relative, closes, fresh = [], [], [], 0
     for _ in range(steps):
@@ -280,16 +276,11 @@ def step_limits(sim, steps: int) -> dict:
         k = coupled[np.argmax(speed[coupled])]
         cfl_speed.append(speed[k])
         fresh += bool(a["kind"][k] == EMITTED and a["age"][k] <= 2.0 * sim.dt)
-        rel, close = [0.0], [0.0]
-        for rows, counts, xj, vj in ((nl.nbr, count, x, v), (nl.wall_nbr, walls, sim.walls.position, None)):
-            listed = np.arange(rows.shape[1])[None, :] < counts[:, None]
-            i, j = np.nonzero(listed)[0], rows[:n][listed]
-            if i.size:  # walls are static: vj None
-                r_ij, c_ij = pair_speeds(x[i], v[i], xj[j], np.zeros((i.size, 3)) if vj is None else vj[j])
-                rel.append(float(r_ij.max()))
-                close.append(float(c_ij.max()))
-        relative.append(max(rel))
-        closes.append(max(close))
+        listed = np.arange(nl.nbr.shape[1])[None, :] < count[:, None]
+        i, j = np.nonzero(listed)[0], nl.nbr[:n][listed]
+        pair = float(np.linalg.norm(v[i] - v[j], axis=1).max()) if i.size else 0.0
+        relative.append(max(pair, float(speed[walls > 0].max()) if (walls > 0).any() else 0.0))  # walls at rest
+        closes.append(_closing_speed(x, v, n, nl.nbr, nl.count, sim.walls.position, nl.wall_nbr, nl.wall_count))
     cfl, c, s = sim.values["time.cfl"], sim.solver.sound_speed(), sim.spacing
 
     def allowed(speed: float) -> float:
