@@ -57,7 +57,7 @@ CORE_SETTINGS = (
             "the speed the CFL condition divides by: particle (the fastest particle with a fluid or wall "
             "neighbour) or closing (the fastest speed at which a fluid or wall pair closes in, so that jets "
             "leaving a nozzle and spray flying apart take longer steps); either way a particle may move at "
-            "most (support_factor - 1 - cfl) spacings a step towards ones not yet its neighbours",
+            "most max(support_factor - 1 - cfl, cfl) spacings a step towards ones not yet its neighbours",
             choices=("particle", "closing")),
 )
 
