@@ -159,6 +159,32 @@ def _wall_stiffness(k, lift):
     return k + max(k + lift, 0.0)
 
 
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _add_wall_term(ax, ay, az, i, old, new, lift, s, wnbr_count, wall, wall_up, wall_sum, wall_up_sum, wall_up_min):
+    """(ax, ay, az) plus s x particle i's wall part of the correction as its total k goes from ``old`` to
+    ``new``: sum_b V_b ((K_i + K_b) - (K'_i + K'_b)) grad W_ib with the wall values of ``_wall_stiffness``
+    (c = ``lift``). Where no wall value is cut at 0 (K + c min_b g.(x_b - x_i) >= 0 for both totals, the
+    usual case below the surface) the sum is linear in K: [K > 0] (2 K wall_sum_i + c wall_up_sum_i);
+    only other particles walk their wall row. ``dfsph_correct`` and ``_gs_update`` both add it."""
+    low = lift * wall_up_min[i]
+    if (old <= 0.0 or old + low >= 0.0) and (new <= 0.0 or new + low >= 0.0):
+        on_new = 1.0 if new > 0.0 else 0.0
+        on_old = 1.0 if old > 0.0 else 0.0
+        c2 = 2.0 * (on_new * new - on_old * old)
+        cu = lift * (on_new - on_old)
+        ax += s * (c2 * wall_sum[i, 0] + cu * wall_up_sum[i, 0])
+        ay += s * (c2 * wall_sum[i, 1] + cu * wall_up_sum[i, 1])
+        az += s * (c2 * wall_sum[i, 2] + cu * wall_up_sum[i, 2])
+    else:
+        for kk in range(wnbr_count[i]):
+            up = lift * wall_up[i, kk]
+            both = s * (_wall_stiffness(new, up) - _wall_stiffness(old, up))
+            ax += wall[i, 0, kk] * both
+            ay += wall[i, 1, kk] * both
+            az += wall[i, 2, kk] * both
+    return ax, ay, az
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def dfsph_correct(n, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min,
                   ksum, k, scale, lift, vel):
@@ -166,12 +192,9 @@ def dfsph_correct(n, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, 
 
     v_i -= scale [sum_j V_j (k_i + k_j) grad W_ij + sum_b V_b ((K_i + K_b) - (K'_i + K'_b)) grad W_ib]
 
-    (2017 eq. 9 and 12; K = ksum + k, K' = ksum, wall values from ``_wall_stiffness`` with
-    c = ``lift``). The symmetric fluid form conserves momentum between pairs. Where no wall value is
-    cut at 0 (K + c min_b g.(x_b - x_i) >= 0 for both totals, the usual case below the surface) the
-    wall sum is linear in K: [K > 0] (2 K wall_sum_i + c wall_up_sum_i); only other particles walk
-    their wall row. It reads k and its own ksum_i only, so it updates ksum in place. ``offset``,
-    ``fluid`` and ``unit`` as in ``dfsph_errors``."""
+    (2017 eq. 9 and 12; K = ksum + k, K' = ksum, the wall sum from ``_add_wall_term``). The symmetric
+    fluid form conserves momentum between pairs. It reads k and its own ksum_i only, so it updates ksum
+    in place. ``offset``, ``fluid`` and ``unit`` as in ``dfsph_errors``."""
     for i in prange(n):
         ki = k[i]
         fx = 0.0
@@ -186,24 +209,8 @@ def dfsph_correct(n, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, 
         ay = unit * fy
         az = unit * fz
         if ki != 0.0 and wnbr_count[i] > 0:
-            old = ksum[i]
-            new = old + ki
-            low = lift * wall_up_min[i]
-            if (old <= 0.0 or old + low >= 0.0) and (new <= 0.0 or new + low >= 0.0):
-                on_new = 1.0 if new > 0.0 else 0.0
-                on_old = 1.0 if old > 0.0 else 0.0
-                c2 = 2.0 * (on_new * new - on_old * old)
-                cu = lift * (on_new - on_old)
-                ax += c2 * wall_sum[i, 0] + cu * wall_up_sum[i, 0]
-                ay += c2 * wall_sum[i, 1] + cu * wall_up_sum[i, 1]
-                az += c2 * wall_sum[i, 2] + cu * wall_up_sum[i, 2]
-            else:
-                for kk in range(wnbr_count[i]):
-                    up = lift * wall_up[i, kk]
-                    both = _wall_stiffness(new, up) - _wall_stiffness(old, up)
-                    ax += wall[i, 0, kk] * both
-                    ay += wall[i, 1, kk] * both
-                    az += wall[i, 2, kk] * both
+            ax, ay, az = _add_wall_term(ax, ay, az, i, ksum[i], ksum[i] + ki, lift, 1.0, wnbr_count, wall, wall_up,
+                                        wall_sum, wall_up_sum, wall_up_min)
         ksum[i] += ki
         vel[i, 0] -= scale * ax
         vel[i, 1] -= scale * ay
@@ -339,22 +346,8 @@ def _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wal
         vel[j, 1] += r * fluid[i, 1, k]
         vel[j, 2] += r * fluid[i, 2, k]
     if wnbr_count[i] > 0:
-        low = lift * wall_up_min[i]
-        if (old <= 0.0 or old + low >= 0.0) and (new <= 0.0 or new + low >= 0.0):
-            on_new = 1.0 if new > 0.0 else 0.0
-            on_old = 1.0 if old > 0.0 else 0.0
-            c2 = 2.0 * (on_new * new - on_old * old)
-            cu = lift * (on_new - on_old)
-            ax += scale * (c2 * wall_sum[i, 0] + cu * wall_up_sum[i, 0])
-            ay += scale * (c2 * wall_sum[i, 1] + cu * wall_up_sum[i, 1])
-            az += scale * (c2 * wall_sum[i, 2] + cu * wall_up_sum[i, 2])
-        else:
-            for kk in range(wnbr_count[i]):
-                up = lift * wall_up[i, kk]
-                both = scale * (_wall_stiffness(new, up) - _wall_stiffness(old, up))
-                ax += wall[i, 0, kk] * both
-                ay += wall[i, 1, kk] * both
-                az += wall[i, 2, kk] * both
+        ax, ay, az = _add_wall_term(ax, ay, az, i, old, new, lift, scale, wnbr_count, wall, wall_up, wall_sum,
+                                    wall_up_sum, wall_up_min)
     ksum[i] = new
     vel[i, 0] -= ax
     vel[i, 1] -= ay
