@@ -7,14 +7,19 @@ from ``emitter.speeds`` (the report's storeys, 4 and 7 m/s) and the next angle a
 (The report drew its jitter ``h/8 * rand`` from [0, 1], which biases the jet sideways; we centre it.)
 
 Rate: ``emitter.rate`` particles per second, or the report's ``generation_step`` (one particle
-every that many steps) when it is > 0. Particles due within one step leave at evenly spread
-instants of that step, so each starts where it would be had it left at its instant.
+every that many steps) when it is > 0. A particle leaves at the instant it falls due (when the
+backlog passes it) and starts where it would be had it left then, so the jet is the same at any step.
 
-No-overlap rule (the report's "explosive aspect"): a particle is placed only if no particle lies
-within ``clearance x spacing`` of its start point and, where the scene computes summation density,
-only if placing it makes neither its own density nor any neighbour's exceed the rest density;
-otherwise that emission waits for a later step (at most about one step of backlog is kept, so a
-blocked nozzle never bursts). ``clearance`` 0 turns the rule off.
+No-overlap rule (the report's "explosive aspect"): a particle is placed only if no particle lay
+within ``clearance x spacing`` of the nozzle at the instant it left and, where the scene computes
+summation density, only if it makes neither its own density nor any neighbour's exceed the rest
+density then; otherwise that emission waits for a later step (at most about one step of backlog is
+kept, so a blocked nozzle never bursts). ``clearance`` 0 turns the rule off. The others are taken back
+along their velocities to that instant: judged at the step's end, a 7 m/s particle that left 3.3 ms
+behind a 4 m/s one (the fountain's 300 a second) has come within half a spacing of it once it left
+more than 0.3 ms before the step's end, so at the 1.4-2.9 ms steps of DFSPH or a larger CFL the rule
+refused one particle in seven to one in four (the fountain emitted 278 and 232 a second of its 300),
+where at WCSPH's 0.37 ms it refused none.
 
 The density half is what keeps the placement from storing elastic energy: the pressure clamp lets the
 fast storey pass through the slow one, so the jet carries clumps of near-coincident particles just
@@ -57,27 +62,33 @@ def _near(pos, n, px, py, pz, radius, out):
 
 
 @njit(cache=True)
-def _within(pos, near, count, first_new, n, px, py, pz, radius):
-    """Whether any of the rows near[:count] and first_new..n-1 (this step's placements) lies closer
-    than ``radius`` to the point (compiled: in numpy this check took a third of the fountain's
-    emission stage)."""
+def _within(pos, vel, near, count, first_new, n, px, py, pz, radius, lead):
+    """Whether any of the rows near[:count] and first_new..n-1 (this step's placements) lay closer
+    than ``radius`` to the point ``lead`` [s] ago, each taken back along its velocity (compiled: in
+    numpy this check took a third of the fountain's emission stage)."""
     r2 = radius * radius
     for k in range(count + n - first_new):
         i = near[k] if k < count else first_new + k - count
-        if (pos[i, 0] - px) ** 2 + (pos[i, 1] - py) ** 2 + (pos[i, 2] - pz) ** 2 < r2:
+        d0 = pos[i, 0] - lead * vel[i, 0] - px
+        d1 = pos[i, 1] - lead * vel[i, 1] - py
+        d2 = pos[i, 2] - lead * vel[i, 2] - pz
+        if d0 * d0 + d1 * d1 + d2 * d2 < r2:
             return True
     return False
 
 
 @njit(cache=True)
-def _place_density(cpos, crho, cmass, nc, wpos, wpsi, wrows, nw, px, py, pz, m, h, kind, limit, cw):
-    """Summation density [kg/m^3] a particle of mass ``m`` [kg] placed at p would have (itself, the
-    nc fluid candidates, the nw wall rows ``wrows``), or -1 if it or any candidate (whose density is
-    ``crho``) would exceed ``limit``; when it fits, its share is added to ``crho``. ``cw``: scratch for
-    the candidates' kernel values."""
+def _place_density(cpos, cvel, crho, cmass, nc, wpos, wpsi, wrows, nw, px, py, pz, lead, m, h, kind, limit, cw):
+    """Summation density [kg/m^3] a particle of mass ``m`` [kg] leaving p ``lead`` [s] ago had then
+    (itself, the nc fluid candidates taken back along their velocities ``cvel``, the nw wall rows
+    ``wrows``), or -1 if it or any candidate (whose density is ``crho``) would exceed ``limit``; when
+    it fits, its share is added to ``crho``. ``cw``: scratch for the candidates' kernel values."""
     rho = m * kernel_w(0.0, h, kind)
     for k in range(nc):
-        w = kernel_w(math.sqrt((cpos[k, 0] - px) ** 2 + (cpos[k, 1] - py) ** 2 + (cpos[k, 2] - pz) ** 2), h, kind)
+        d0 = cpos[k, 0] - lead * cvel[k, 0] - px
+        d1 = cpos[k, 1] - lead * cvel[k, 1] - py
+        d2 = cpos[k, 2] - lead * cvel[k, 2] - pz
+        w = kernel_w(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
         cw[k] = w
         if w > 0.0:
             if crho[k] + m * w > limit:
@@ -128,6 +139,7 @@ class FountainEmitter:
         self._near_wall = np.zeros(self.MAX_NEAR, dtype=np.int64)
         # fluid candidates of the density check (near rows, then this step's placements)
         self._cpos = np.zeros((2 * self.MAX_NEAR, 3))
+        self._cvel = np.zeros((2 * self.MAX_NEAR, 3))
         self._crho = np.zeros(2 * self.MAX_NEAR)
         self._cmass = np.zeros(2 * self.MAX_NEAR)
         self._cw = np.zeros(2 * self.MAX_NEAR)
@@ -168,27 +180,30 @@ class FountainEmitter:
             a = st.arrays
             rows = self._near[:count]
             self._cpos[:count] = a["position"][rows]
+            self._cvel[:count] = a["velocity"][rows]
             self._crho[:count] = a["density"][rows]  # of the step's start: the jet moved < 1 % of a spacing
             self._cmass[:count] = a["mass"][rows]
             nc = count
             walls = sim.walls
             nw = _near(walls.position, walls.n, px, py, pz, sim.support + travel, self._near_wall)
+        rate = v["emitter.rate"] if v["emitter.generation_step"] == 0 else 0.0
         placed = 0
         for k in range(due):
             a = self.angle
             u = sim.rng.uniform(-1.0, 1.0, 2)
             vel = (spread * math.cos(a) + jitter * u[0], spread * math.sin(a) + jitter * u[1], speeds[self.storey])
-            lead = dt * (due - 1 - k) / due  # time it has been out of the nozzle at the step's end
+            lead = self.lead(k, rate, dt)
             p = (px + vel[0] * lead, py + vel[1] * lead, pz + vel[2] * lead)
-            if clearance > 0.0 and self._blocked(p, clearance, count, placed):
+            if clearance > 0.0 and self._blocked(clearance, count, placed, lead):
                 break
             if dense:
                 rho = -1.0 if nc == self._crho.size else _place_density(
-                    self._cpos, self._crho, self._cmass, nc, sim.walls.position, sim.walls.psi, self._near_wall, nw,
-                    p[0], p[1], p[2], sim.particle_mass, sim.support, sim.kernel, v["fluid.rest_density"], self._cw)
+                    self._cpos, self._cvel, self._crho, self._cmass, nc, sim.walls.position, sim.walls.psi,
+                    self._near_wall, nw, px, py, pz, lead, sim.particle_mass, sim.support, sim.kernel,
+                    v["fluid.rest_density"], self._cw)
                 if rho < 0.0:
                     break
-                self._cpos[nc], self._crho[nc], self._cmass[nc] = p, rho, sim.particle_mass
+                self._cpos[nc], self._cvel[nc], self._crho[nc], self._cmass[nc] = p, vel, rho, sim.particle_mass
                 nc += 1
             st.append(p, vel, sim.particle_mass, EMITTED)
             placed += 1
@@ -199,7 +214,17 @@ class FountainEmitter:
         sim.emitted += placed
         return placed
 
-    def _blocked(self, p, clearance: float, count: int, placed: int) -> bool:
-        n = self.sim.pool.n
-        return _within(self.sim.pool.arrays["position"], self._near, count, n - placed, n, p[0], p[1], p[2],
-                       clearance)
+    def lead(self, k: int, rate: float, dt: float) -> float:
+        """How long [s] before the step's end the k-th particle due in it (oldest first) left the nozzle:
+        when the backlog passed k + 1 (at most dt: one held back by the no-overlap rule leaves in this
+        step); 0 under the report's generation_step."""
+        if rate <= 0.0:
+            return 0.0
+        return min(max((self.backlog - (k + 1)) / rate, 0.0), dt)
+
+    def _blocked(self, clearance: float, count: int, placed: int, lead: float) -> bool:
+        """Whether a particle leaving the nozzle ``lead`` [s] ago had another within ``clearance`` [m] then."""
+        pool, (px, py, pz) = self.sim.pool, self.sim.values["emitter.position"]
+        a = pool.arrays
+        return _within(a["position"], a["velocity"], self._near, count, pool.n - placed, pool.n, px, py, pz,
+                       clearance, lead)

@@ -82,22 +82,42 @@ def test_cut_of_max_count_retires_the_oldest_emitted_first():
 
 def test_no_particle_is_placed_on_top_of_another():
     """The report's 'explosive aspect' came from particles emitted at one point. Rule: a new particle is
-    placed only if nothing lies within clearance x spacing of its start; the emission waits otherwise."""
+    placed only if nothing lay within clearance x spacing of the nozzle at the instant it left (the others
+    taken back along their velocities); the emission waits otherwise."""
     sim = Simulation(Scene.load("fountain").with_overrides({**NO_WATER, "emitter.rate": 5000.0,
                                                              "emitter.speeds": [0.5]}))
     limit = sim.get("emitter.clearance") * sim.spacing
+    nozzle = np.array(sim.get("emitter.position"))
     placed = 0
     for _ in range(200):
         sim.step()
         st = sim.state
         new = np.nonzero(st.age == 0.0)[0]
         for i in new:
-            d = np.linalg.norm(st.positions - st.positions[i], axis=1)
+            v = st.velocities[i]
+            lead = np.linalg.norm(st.positions[i] - nozzle) / np.linalg.norm(v)  # it left lead [s] ago
+            assert lead <= sim.dt * (1 + 1e-9)
+            d = np.linalg.norm(st.positions - lead * st.velocities - nozzle, axis=1)
             d[i] = np.inf
             assert d.min() >= limit * (1 - 1e-9)
         placed += new.size
     # 5000/s is far more than a 0.5 m/s jet can take at this clearance: emission was throttled, not piled up
     assert 0 < placed < 5000 * sim.time / 2
+
+
+@pytest.mark.parametrize("cfl", [0.4, 0.8])
+def test_the_rate_holds_at_long_steps(cfl):
+    """At DFSPH's steps (1.4 ms at CFL 0.4, 2.9 at 0.8) a 7 m/s particle leaving 3.3 ms behind a 4 m/s
+    one has caught up with it by the step's end; the no-overlap rule, judged then, refused one in seven
+    to one in four (278 and 232 a second of 300). Judged when each leaves, none."""
+    scene = Scene.load("fountain").with_solver("dfsph").with_overrides(
+        {**NO_WATER, "particles.max_count": 1000, "time.cfl": cfl, "time.dt_max": 0.005})
+    sim = Simulation(scene)
+    sim.advance(0.5)
+    before, start = sim.stats()["emitted"], sim.time
+    steps = sim.advance(1.0)
+    assert 1.0 / steps > 0.0013  # the mean step [s]
+    assert abs(sim.stats()["emitted"] - before - 300.0 * (sim.time - start)) <= 1
 
 
 def test_live_emitter_changes_apply_between_steps():

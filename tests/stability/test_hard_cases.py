@@ -200,8 +200,8 @@ def test_a_step_ten_times_too_large_is_capped(solver, step_speed):
     if solver == "dfsph":
         solve = sim.solver._solve
 
-        def observed(vel, dt, divergence, warm, tolerance):
-            result = solve(vel, dt, divergence, warm, tolerance)
+        def observed(vel, dt, divergence, *rest):
+            result = solve(vel, dt, divergence, *rest)
             if divergence:
                 bounds.append(controller_bound(sim))
             return result
@@ -472,9 +472,9 @@ def test_dfsph_divergence_solve_never_adds_kinetic_energy():
         n = sim.pool.n
         return 0.5 * float((sim.pool.arrays["mass"][:n] * (v[:n] ** 2).sum(axis=1)).sum())
 
-    def observed(vel, dt, divergence, warm, tolerance):
+    def observed(vel, dt, divergence, *rest):
         before = kinetic(vel)
-        result = solve(vel, dt, divergence, warm, tolerance)
+        result = solve(vel, dt, divergence, *rest)
         if divergence:
             gains.append(kinetic(vel) - before)
         return result

@@ -431,7 +431,9 @@ def _jacobi(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_
     (advance()'s shortened last step, the step guard's retries) removing it all would shoot particles
     out (issue 6: 113 m/s from a 0.1 ms step after 5 ms ones, worse at every retry). Removing it no
     faster than a step of half the last one would keeps that velocity bounded; steps longer than half
-    the last (every step the CFL controller takes on its own) are unchanged."""
+    the last (every step the CFL controller takes on its own) are unchanged. ``dt_last`` is the
+    solver's reference step (``DFSPH.compression_step``), which follows a drop in the step over the
+    time that elapses, not in one step."""
     scale, lift, per_step, weight = _start_solve(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum,
                                                  wall_up_min, dt, dt_last, divergence, warm, warm_fraction, vel, ksum, k)
     partial = np.empty(RESIDUAL_BLOCKS)
@@ -519,6 +521,13 @@ class DFSPH(PressureSolver):
         self.density_error = 0.0
         #: mean(D rho/Dt / rho0) * dt the last divergence solve reached
         self.divergence_error = 0.0
+        #: [s] the step the constant-density solve removes the compression at most as fast as (``_jacobi``'s
+        #: dt_last): the last step, or, after a drop, the step before it less the time since. One step's
+        #: memory let the second step after a drop remove all of it: a viscosity jump to its maximum cut the
+        #: fountain's step from 2 ms to 31 us, and its second 31 us step added 7 J to 94 J (the stability
+        #: suite's energy budget); shrinking by the elapsed time, the compression left goes as the square of
+        #: this step and the velocity it takes stays bounded (0 at the start: no compression to weigh)
+        self.compression_step = 0.0
         self._capacity = 0
         #: V_j grad W_ij per neighbour pair of the current step
         self.pairs = PairCache()
@@ -537,17 +546,18 @@ class DFSPH(PressureSolver):
             self.vstar = np.zeros((pool.capacity, 3))
             self.inv_mass = np.zeros(pool.capacity)
 
-    def _solve(self, vel, dt: float, divergence: bool, warm: np.ndarray, tolerance: float) -> tuple[int, float]:
+    def _solve(self, vel, dt: float, divergence: bool, warm: np.ndarray, tolerance: float,
+               dt_last: float) -> tuple[int, float]:
         """The solve's iterations on ``vel`` over this step's ``PairCache``: Jacobi (``_jacobi``), or for the
         constant-density solve with ``dfsph.sweep: gauss_seidel`` sweeps over this step's plan
-        (``_gauss_seidel``)."""
+        (``_gauss_seidel``); ``dt_last`` [s] as ``_jacobi`` takes it."""
         sim, v, c, nl = self.sim, self.sim.values, self.pairs, self.sim.neighbours
         a = sim.pool.arrays
         on = v["dfsph.warm_start" if divergence else "dfsph.warm_start_density"]
         fraction = (self.WARM_START_FRACTION if divergence else self.WARM_START_FRACTION_DENSITY) if on else 0.0
         least = v["dfsph.min_divergence_iterations" if divergence else "dfsph.min_iterations"]
         rows = (sim.pool.n, c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum,
-                c.wall_up_sum, c.wall_up_min, a["density"], v["fluid.rest_density"], dt, sim.dt, divergence,
+                c.wall_up_sum, c.wall_up_min, a["density"], v["fluid.rest_density"], dt, dt_last, divergence,
                 self.factor)
         rest = (warm, fraction, tolerance, least, v["dfsph.max_iterations"], vel, self.ksum, self.k)
         if not divergence and v["dfsph.sweep"] == "gauss_seidel":
@@ -594,7 +604,7 @@ class DFSPH(PressureSolver):
             if v["dfsph.divergence_solve"]:
                 dt_prev = sim.dt if sim.dt > 0.0 else v["time.dt_max"]
                 self.divergence_iterations, self.divergence_error = self._solve(
-                    a["velocity"], dt_prev, True, self.kappa_v, v["dfsph.divergence_tolerance"])
+                    a["velocity"], dt_prev, True, self.kappa_v, v["dfsph.divergence_tolerance"], sim.dt)
                 self.kappa_v[:n] = self.ksum[:n]
             else:
                 self.divergence_iterations, self.divergence_error = 0, 0.0
@@ -603,8 +613,10 @@ class DFSPH(PressureSolver):
         with sim.timed("pressure"):
             _predict(a["velocity"], a["acceleration"], n, dt, self.vstar)
             np.multiply(self.kappa[:n], dt * dt, out=self.k[:n])
+            reference = self.compression_step
             self.iterations, self.density_error = self._solve(self.vstar, dt, False, self.k,
-                                                              v["dfsph.density_tolerance"])
+                                                              v["dfsph.density_tolerance"], reference)
+            self.compression_step = max(dt, reference - dt)
             _finish(a["velocity"], self.vstar, n, dt, a["acceleration"], self.ksum, a["density"], rho0,
                     self.kappa, a["pressure"])
         sim.integrate(dt)
