@@ -25,7 +25,7 @@ from .effects import EFFECTS
 from .emitters import FountainEmitter
 from .guard import StepGuard
 from .grid import UniformGrid, choose_reach
-from .kernels import KERNELS, lattice_density_sum
+from .kernels import FASTMATH, KERNELS, lattice_density_sum
 from .scene import Scene, SceneError
 from .solvers import SOLVERS
 from .state import BLOCK, ParticleState
@@ -121,28 +121,32 @@ def _max_norms(v, a, n, count, wall_count, split):
     return math.sqrt(mv), math.sqrt(mi), math.sqrt(ma)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _closing_speed(pos, vel, n, nbr, count, bpos, wnbr, wall_count):
     """The fastest speed [m/s] at which a neighbour pair closes in, max(-(v_i - v_j).(x_i - x_j) / r_ij, 0),
-    over this step's fluid pairs and each particle's wall neighbours (at rest)."""
+    over this step's fluid pairs and each particle's wall neighbours (at rest). A fluid pair is in both
+    its particles' rows and closes in at the same speed from either, so row i takes only j > i (the
+    pass 119 -> 77-84 us on the 1,928-particle fountain at 1 thread, 77 -> 51-54 at 2); compiled with
+    ``kernels.FASTMATH``, whose reassociation vectorises the maxima (without it 218 us); coincident
+    particles (r = 0, so no closing) count 0."""
     best = 0.0  # the largest squared closing speed
     for i in prange(n):
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
+        row = 0.0
         for k in range(count[i]):
             j = nbr[i, k]
+            if j < i:
+                continue
             d0, d1, d2 = xi - pos[j, 0], yi - pos[j, 1], zi - pos[j, 2]
-            dot = (ui - vel[j, 0]) * d0 + (vi - vel[j, 1]) * d1 + (wi - vel[j, 2]) * d2
-            r2 = d0 * d0 + d1 * d1 + d2 * d2
-            if dot < 0.0 and r2 > 0.0:
-                best = max(best, dot * dot / r2)
+            closing = min((ui - vel[j, 0]) * d0 + (vi - vel[j, 1]) * d1 + (wi - vel[j, 2]) * d2, 0.0)
+            row = max(row, closing * closing / max(d0 * d0 + d1 * d1 + d2 * d2, 1e-300))
         for k in range(wall_count[i]):
             b = wnbr[i, k]
             d0, d1, d2 = xi - bpos[b, 0], yi - bpos[b, 1], zi - bpos[b, 2]
-            dot = ui * d0 + vi * d1 + wi * d2
-            r2 = d0 * d0 + d1 * d1 + d2 * d2
-            if dot < 0.0 and r2 > 0.0:
-                best = max(best, dot * dot / r2)
+            closing = min(ui * d0 + vi * d1 + wi * d2, 0.0)
+            row = max(row, closing * closing / max(d0 * d0 + d1 * d1 + d2 * d2, 1e-300))
+        best = max(best, row)
     return math.sqrt(best)
 
 
