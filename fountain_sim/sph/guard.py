@@ -185,9 +185,11 @@ class StepGuard:
                                                      sim.uses_grid)
         if bad >= 0:
             return "finite", f"particle id {int(a['id'][bad])} has a non-finite position, velocity or density"
-        limit = self.speed_factor * self.reference_speed()
-        if math.sqrt(speed2) > limit:
-            return "speed", (f"speed {math.sqrt(speed2):.3g} m/s exceeds {self.speed_factor:g} x "
+        speed = math.sqrt(speed2)
+        # the reference speed is at least spacing / dt_max: only a faster particle needs the rest of it
+        if speed > self.speed_factor * sim.spacing / sim.values["time.dt_max"] and \
+                speed > (limit := self.speed_factor * self.reference_speed()):
+            return "speed", (f"speed {speed:.3g} m/s exceeds {self.speed_factor:g} x "
                              f"{limit / self.speed_factor:.3g} m/s")
         if compression > self.density_bound:
             return "density", (f"density error {compression:.3g} (particle id {int(a['id'][worst])}) "

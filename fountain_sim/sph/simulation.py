@@ -159,6 +159,23 @@ def _fill3(a, n, x, y, z):
         a[i, 2] = z
 
 
+class _Timed:
+    """The context manager of ``Simulation.timed``: a plain class, as contextlib's generator-based ones
+    cost a few microseconds each and a step enters about twenty."""
+
+    __slots__ = ("times", "stage", "start")
+
+    def __init__(self, times: dict, stage: str):
+        self.times = times
+        self.stage = stage
+
+    def __enter__(self) -> None:
+        self.start = time.perf_counter()
+
+    def __exit__(self, *exc) -> None:
+        self.times[self.stage] = self.times.get(self.stage, 0.0) + time.perf_counter() - self.start
+
+
 class StateView(dict):
     """The alive particles as numpy views: positions (N,3) [m], velocities (N,3) [m/s], density (N,)
     [kg/m^3], pressure (N,) [Pa], age (N,) [s], id (N,). Item or attribute access."""
@@ -290,13 +307,9 @@ class Simulation:
         return np.concatenate(parts), np.concatenate(depths)
 
     # ------------------------------------------------------------------ stages (used by solvers)
-    @contextmanager
-    def timed(self, stage: str):
-        t0 = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.stage_s[stage] = self.stage_s.get(stage, 0.0) + time.perf_counter() - t0
+    def timed(self, stage: str) -> "_Timed":
+        """``with sim.timed(stage):`` adds the block's wall time [s] to ``stage_s[stage]``."""
+        return _Timed(self.stage_s, stage)
 
     def count(self, name: str, times: int = 1) -> None:
         """Count ``times`` launches of a component's kernel (reported in stats()['calls']; none: no entry)."""
