@@ -289,6 +289,16 @@ def test_viscosity_at_the_ends_of_its_range(solver, viscosity):
     assert sim.stats()["rollbacks"] == 0
 
 
+def test_dt_max_cut_to_a_256th(solver):
+    """The step drops from the controller's 2 ms to 8 us at once. DFSPH removes the compression left no
+    faster than its reference step allows, and that reference follows the drop over the time that
+    elapses: with one step's memory the second short step removed it all, +124 J on 97 J."""
+    sim = fountain(solver)
+    inv = checked(sim, density_bound=0.3)
+    jump_run(sim, inv, "time.dt_max", sim.get("time.dt_max") / 256.0, after=0.02)
+    assert sim.stats()["rollbacks"] == 0
+
+
 # ------------------------------------------------------------------------------ 6. long hydrostatic tank
 FREE_FALL = math.sqrt(2 * 9.81 * 0.3)  # [m/s] the speed scale of water 0.3 m deep
 _tanks: dict[str, dict] = {}
