@@ -539,7 +539,10 @@ class Simulation:
             "capacity": st.capacity,
             "density_error_mean": err_mean,
             "density_error_max": err_max,
-            "kinetic_energy": float(0.5 * np.dot(a["mass"][:n], speed2)),
+            # a plain sum, not np.dot: numpy's OpenBLAS runs a dot of more than 10,000 on its own threads,
+            # which then spin on the cores numba's threads need (a step at 32k particles on 2 threads
+            # took 48 ms with stats() called after each, 28-32 without)
+            "kinetic_energy": float(0.5 * (a["mass"][:n] * speed2).sum()),
             "max_speed": float(math.sqrt(speed2.max())) if n else 0.0,
             "solver": self.solver.name,
             "solver_iterations": self.solver.iterations,
