@@ -8,7 +8,7 @@ reached their steady number (one lifetime, 4 s), ``/fountain/stats`` and ``/foun
 read for a window of wall time: the run holds when the simulated time advanced at least 0.98 x the
 wall time (the node paces itself to 1.0 exactly when it keeps up) and clouds arrived at >= 29 Hz.
 The table gives the particles emitted per simulated second too: the emitter places none where it would
-overlap the last one (``emitter.clearance``), so at longer steps a fountain emits fewer than its rate.
+overlap another (``emitter.clearance``), so a crowded nozzle emits fewer than its rate.
 Counts are tried upwards until one fails; then ``--refine`` bisections between the largest count that
 held and the first that did not, as far as the basin water, which comes in whole layers of particles,
 has a fountain between them.
