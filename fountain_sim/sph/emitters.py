@@ -194,7 +194,7 @@ class FountainEmitter:
             vel = (spread * math.cos(a) + jitter * u[0], spread * math.sin(a) + jitter * u[1], speeds[self.storey])
             lead = self.lead(k, rate, dt)
             p = (px + vel[0] * lead, py + vel[1] * lead, pz + vel[2] * lead)
-            if clearance > 0.0 and self._blocked(clearance, count, placed, lead):
+            if clearance > 0.0 and self._blocked(px, py, pz, clearance, count, placed, lead):
                 break
             if dense:
                 rho = -1.0 if nc == self._crho.size else _place_density(
@@ -222,9 +222,10 @@ class FountainEmitter:
             return 0.0
         return min(max((self.backlog - (k + 1)) / rate, 0.0), dt)
 
-    def _blocked(self, clearance: float, count: int, placed: int, lead: float) -> bool:
-        """Whether a particle leaving the nozzle ``lead`` [s] ago had another within ``clearance`` [m] then."""
-        pool, (px, py, pz) = self.sim.pool, self.sim.values["emitter.position"]
+    def _blocked(self, px: float, py: float, pz: float, clearance: float, count: int, placed: int,
+                 lead: float) -> bool:
+        """Whether a particle leaving the nozzle p ``lead`` [s] ago had another within ``clearance`` [m] then."""
+        pool = self.sim.pool
         a = pool.arrays
         return _within(a["position"], a["velocity"], self._near, count, pool.n - placed, pool.n, px, py, pz,
                        clearance, lead)
