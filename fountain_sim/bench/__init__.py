@@ -18,6 +18,7 @@ COMMANDS = {
     "scaling": "cost per step from 10k to 200k particles (fitted exponent), peak RSS, steady memory",
     "realtime": "largest fountain at real time with the node and bridge (--engine: the engine alone); start-up",
     "surface": "surface-mesh reconstruction time",
+    "loops": "what one parallel loop costs on numba's threading layer at 1 and 2 threads",
 }
 
 

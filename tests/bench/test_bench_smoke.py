@@ -71,6 +71,17 @@ def test_scaling_quick_prints_exponent_and_memory():
     assert re.search(r"memory: fountain .*\(growth [+-]", text), text
 
 
+def test_loops_times_one_parallel_loop_at_one_and_two_threads():
+    text = bench("loops", "--calls", "50", "--rounds", "1")
+    assert re.search(r"numba threading layer (tbb|omp|workqueue)", text), text
+    rows = re.findall(rf"^\s+(\d+)\s+({NUMBER})\s+({NUMBER})\s+({NUMBER})\s+(-?{NUMBER})$", text, re.M)
+    assert [int(r[0]) for r in rows] == [0, 5, 20, 80], text
+    for _, one, two, speedup, overhead in rows:
+        assert float(speedup) == pytest.approx(float(one) / float(two), rel=0.02, abs=0.01)
+        assert float(overhead) == pytest.approx(float(two) - float(one) / 2, abs=0.02)
+    assert float(rows[-1][1]) > float(rows[0][1])  # more square roots per element take longer
+
+
 def test_realtime_quick_runs_node_and_bridge():
     text = bench("realtime", "--quick", "--threads", "1", timeout=400.0)
     assert re.search(rf"start-up, launch to first cloud: {NUMBER} s", text), text
