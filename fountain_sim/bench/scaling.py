@@ -4,7 +4,10 @@ Growth: the peer dam break (``fountain_bench peers``' case) rescaled to an n^3 b
 spacing, the whole tank scaled with it, for n^3 from about 10k to 200k fluid particles. Each size runs
 in a fresh process (so its peak RSS is its own): a few untimed warm-up steps, then the median ms per
 step; the exponent is the least-squares slope of log(ms/step) against log(fluid particles). Walls grow
-as n^2, so the boundary-particle count is printed too.
+as n^2, so the boundary-particle count is printed too. ``--rounds`` (default 3) measures every size that
+many times, the sizes in turn, and takes each size's median over its rounds: the same 20 steps of the
+same flow each time, so a busy minute moves one round of each size, not one size (a single pass gave
+the 10k size 3.3, 5.8 and 4.9 ms a step in three runs a minute apart, and exponents from 0.93 to 1.09).
 
 Memory: the ``fountain`` scene with its lifetime cut to 0.5 s, so that the pool recycles within the
 run: resident memory after a warm-up second, then sampled every 0.25 s of simulated time; steady means
@@ -100,6 +103,20 @@ def _child(args: list[str]) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def over_rounds(runs: list[dict]) -> dict:
+    """One size's rounds as one row: the median of their median ms/step (and of their stage medians),
+    the fastest step of any, the largest peak RSS; the rounds' medians in ``rounds_ms``."""
+    medians = [r["ms_per_step"] for r in runs]
+    middle = sorted(runs, key=lambda r: r["ms_per_step"])[(len(runs) - 1) // 2]
+    row = dict(middle)
+    row["ms_per_step"] = float(np.median(medians))
+    row["ms_min"] = min(r["ms_min"] for r in runs)
+    row["peak_rss_mb"] = max(r["peak_rss_mb"] for r in runs)
+    row["stage_ms"] = {k: float(np.median([r["stage_ms"].get(k, 0.0) for r in runs])) for k in middle["stage_ms"]}
+    row["rounds_ms"] = medians
+    return row
+
+
 def fit_exponent(particles, ms) -> float:
     """Slope of log(ms/step) against log(particles), least squares."""
     if len(particles) < 2:
@@ -113,6 +130,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--solver", default="wcsph", choices=("wcsph", "dfsph"))
     parser.add_argument("--steps", type=int, default=20, help="timed steps per size (median printed)")
     parser.add_argument("--warmup", type=int, default=3, help="untimed steps first")
+    parser.add_argument("--rounds", type=int, default=None,
+                        help="times each size is measured, the sizes in turn (its median over them is fitted; "
+                             "default 3, with --quick 1)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--memory-seconds", type=float, default=1.5, help="simulated seconds of the memory window")
     parser.add_argument("--quick", action="store_true", help="two tiny sizes, 3 steps, a short memory window")
@@ -131,16 +151,23 @@ def main(argv: list[str]) -> int:
         return 0
     if args.quick:
         args.sizes, args.steps, args.warmup, args.memory_seconds = [1000, 3000], 3, 1, 0.25
+    if args.rounds is None:
+        args.rounds = 1 if args.quick else 3
     warm_s = 0.1 if args.quick else 1.0
     print(f"fountain_bench scaling: {args.solver}, peer dam break rescaled, {threads_text(args.threads)}; {load_line()}")
     head = (f"{'fluid':>8} {'boundary':>8} {'ms/step':>8} {'min ms':>8} {'us/particle':>11} {'iters':>5} "
             f"{'peak MiB':>8}  stages ms (median)")
     print(head)
-    rows = []
-    for size in args.sizes:
-        n_side = max(4, round(size ** (1.0 / 3.0)))
-        r = _child(["size", str(n_side), args.solver, str(args.steps), str(args.warmup), str(args.threads)])
-        rows.append(r)
+    runs: list[list[dict]] = [[] for _ in args.sizes]
+    for round_ in range(max(1, args.rounds)):
+        for k, size in enumerate(args.sizes):
+            n_side = max(4, round(size ** (1.0 / 3.0)))
+            r = _child(["size", str(n_side), args.solver, str(args.steps), str(args.warmup), str(args.threads)])
+            runs[k].append(r)
+            if args.rounds > 1:
+                print(f"  round {round_ + 1}/{args.rounds}: {r['fluid']} fluid particles {r['ms_per_step']:.1f} ms/step")
+    rows = [over_rounds(rs) for rs in runs]
+    for r in rows:
         stages = ", ".join(f"{k} {v:.1f}" for k, v in r["stage_ms"].items() if v >= 0.05)
         print(f"{r['fluid']:>8} {r['boundary']:>8} {r['ms_per_step']:>8.1f} {r['ms_min']:>8.1f} "
               f"{1e3 * r['ms_per_step'] / r['fluid']:>11.2f} "
@@ -163,10 +190,12 @@ def main(argv: list[str]) -> int:
     print(f"after the runs: {load_line()}")
     if args.readme:
         cmd = ("fountain_bench scaling " + " ".join(argv)).strip()
-        lines = [f"**Growth and memory** (`{cmd}`; {args.solver}, {threads_text(args.threads)}; {load_line(' at the end')}):", "",
-                 "| fluid particles | boundary particles | ms/step (median) | fastest step ms | µs/particle-step | "
-                 "peak RSS MiB |", "|---|---|---|---|---|---|"]
-        lines += [f"| {r['fluid']} | {r['boundary']} | {r['ms_per_step']:.1f} | {r['ms_min']:.1f} | "
+        lines = [f"**Growth and memory** (`{cmd}`; {args.solver}, {threads_text(args.threads)}, "
+                 f"{len(rows[0]['rounds_ms'])} rounds; {load_line(' at the end')}):", "",
+                 "| fluid particles | boundary particles | ms/step (median over rounds) | each round's median ms | "
+                 "fastest step ms | µs/particle-step | peak RSS MiB |", "|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['fluid']} | {r['boundary']} | {r['ms_per_step']:.1f} | "
+                  f"{' / '.join(f'{x:.1f}' for x in r['rounds_ms'])} | {r['ms_min']:.1f} | "
                   f"{1e3 * r['ms_per_step'] / r['fluid']:.2f} | {r['peak_rss_mb']:.0f} |" for r in rows]
         lines += ["", f"- fitted exponent: ms/step ~ N^{exponent:.3f} in fluid particles (fastest steps: "
                   f"N^{of_min:.3f}; median against fluid + boundary: ^{with_walls:.3f})",

@@ -65,7 +65,9 @@ def test_peer_scene_is_our_case_turned_y_up():
 
 
 def test_scaling_quick_prints_exponent_and_memory():
-    text = bench("scaling", "--quick", "--threads", "1")
+    text = bench("scaling", "--quick", "--threads", "1", "--rounds", "2")
+    for size in (1000, 2744):
+        assert len(re.findall(rf"^  round [12]/2: {size} fluid particles {NUMBER} ms/step$", text, re.M)) == 2, text
     assert re.search(rf"fitted exponent: ms/step ~ N\^-?{NUMBER}", text), text
     assert re.search(rf"peak RSS at {NUMBER} particles: {NUMBER} MiB", text), text
     assert re.search(r"memory: fountain .*\(growth [+-]", text), text
@@ -80,6 +82,18 @@ def test_loops_times_one_parallel_loop_at_one_and_two_threads():
         assert float(speedup) == pytest.approx(float(one) / float(two), rel=0.02, abs=0.01)
         assert float(overhead) == pytest.approx(float(two) - float(one) / 2, abs=0.02)
     assert float(rows[-1][1]) > float(rows[0][1])  # more square roots per element take longer
+
+
+def test_scaling_takes_each_size_median_over_its_rounds():
+    from fountain_sim.bench.scaling import over_rounds
+
+    def run(ms, fastest, peak, grid):
+        return {"fluid": 1000, "boundary": 10, "ms_per_step": ms, "ms_min": fastest, "peak_rss_mb": peak,
+                "iterations": 1.0, "stage_ms": {"grid": grid}, "rss_warm_mb": 1.0, "rss_end_mb": 1.0}
+
+    row = over_rounds([run(5.8, 3.1, 300, 0.5), run(3.3, 3.0, 310, 0.2), run(4.9, 2.9, 305, 0.4)])
+    assert row["ms_per_step"] == pytest.approx(4.9) and row["rounds_ms"] == [5.8, 3.3, 4.9]
+    assert row["ms_min"] == 2.9 and row["peak_rss_mb"] == 310 and row["stage_ms"]["grid"] == pytest.approx(0.4)
 
 
 def test_realtime_quick_runs_node_and_bridge():
