@@ -57,8 +57,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=3, help="rounds per size and thread count (the fastest is kept)")
     p.add_argument("--elements", type=int, default=2000, help="elements of the loop")
     args = p.parse_args(argv)
-    import fountain_sim  # noqa: F401 - preloads TBB and sets OMP_WAIT_POLICY before the first parallel loop
-
     a = np.ones(args.elements)
     most = numba.get_num_threads()
     threads = [t for t in (1, 2) if t <= most]

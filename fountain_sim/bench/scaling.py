@@ -5,8 +5,8 @@ spacing, the whole tank scaled with it, for n^3 from about 10k to 200k fluid par
 in a fresh process (so its peak RSS is its own): a few untimed warm-up steps, then the median ms per
 step; the exponent is the least-squares slope of log(ms/step) against log(fluid particles). Walls grow
 as n^2, so the boundary-particle count is printed too. ``--rounds`` (default 3) measures every size that
-many times, the sizes in turn, and takes each size's median over its rounds: the same 20 steps of the
-same flow each time, so a busy minute moves one round of each size, not one size (a single pass gave
+many times, the sizes in turn, and takes each size's median over its rounds: the same steps of the same
+flow each time, so a busy minute moves one round of each size, not one size (a single pass gave
 the 10k size 3.3, 5.8 and 4.9 ms a step in three runs a minute apart, and exponents from 0.93 to 1.09).
 
 Memory: the ``fountain`` scene with its lifetime cut to 0.5 s, so that the pool recycles within the
