@@ -11,7 +11,9 @@ The table gives the particles emitted per simulated second too: the emitter plac
 overlap another (``emitter.clearance``), so a crowded nozzle emits fewer than its rate.
 Counts are tried upwards until one fails; then ``--refine`` bisections between the largest count that
 held and the first that did not, as far as the basin water, which comes in whole layers of particles,
-has a fountain between them.
+has a fountain between them. ``--rounds R`` launches each count R times in a row and judges it by the
+round with the median factor (the lower of the two middle ones for an even R): the same fountain at the
+same settings ran at 0.67-0.88 x real time in five launches within twelve minutes (fourteenth session).
 
 ``--engine`` times the engine alone on each count, and prints what sizes its step (``step_limits``).
 
@@ -292,6 +294,15 @@ def step_limits(sim, steps: int) -> dict:
             "relative_dt_ms": allowed(rel), "closing_speed": close, "closing_dt_ms": allowed(close)}
 
 
+def median_run(runs: list[dict]) -> dict:
+    """The round with the median real-time factor (the lower middle one for an even count), with every
+    round's factor in ``round_factors`` (in the order run)."""
+    ordered = sorted(runs, key=lambda r: r["factor"])
+    row = dict(ordered[(len(ordered) - 1) // 2])
+    row["round_factors"] = [r["factor"] for r in runs]
+    return row
+
+
 def bisect_counts(holds, lo: int, hi: int, steps: int) -> int:
     """Narrow the largest count that holds between ``lo`` (held) and ``hi`` (did not) with up to ``steps``
     bisections; ``holds(count)`` runs one count (True / False, or None if the run failed, which stops
@@ -323,6 +334,8 @@ def main(argv: list[str]) -> int:
                         "between the largest count that held and the first that did not")
     parser.add_argument("--no-bridge", action="store_true", help="run the node alone")
     parser.add_argument("--startup-runs", type=int, default=2, help="launches timed (the first warms the cache)")
+    parser.add_argument("--rounds", type=int, default=1, help="launches of each count, in a row; the count is "
+                        "judged by the round with the median factor")
     parser.add_argument("--engine", action="store_true", help="time the engine alone on each count instead "
                         "(no node, no bridge): ms per step, dt, the factor it could reach, per-stage ms")
     parser.add_argument("--no-emitter", action="store_true", help="with --engine: the same basin water with the "
@@ -378,15 +391,19 @@ def main(argv: list[str]) -> int:
         rows = []
 
         def run(count: int) -> dict | None:
-            try:
-                r = realtime_run(listener, count, args.solver, args.threads, args.window, bridge, args.cfl,
-                                 args.step_speed)
-            except RuntimeError as e:
-                print(f"{count:>6} failed: {e}")
-                return None
+            runs = []
+            for _ in range(max(1, args.rounds)):
+                try:
+                    runs.append(realtime_run(listener, count, args.solver, args.threads, args.window, bridge,
+                                             args.cfl, args.step_speed))
+                except RuntimeError as e:
+                    print(f"{count:>6} failed: {e}")
+                    return None
+            r = median_run(runs)
             rows.append(r)
+            each = f"  (rounds {' / '.join(f'{f:.3f}' for f in r['round_factors'])})" if len(runs) > 1 else ""
             print(f"{count:>6} {r['particles']:>6} {r['initial']:>8} {r['factor']:>12.3f} {r['factor_min']:>10.3f} "
-                  f"{r['cloud_hz']:>9.1f} {r['emitted_per_s']:>9.0f}  {'yes' if r['holds'] else 'no'}")
+                  f"{r['cloud_hz']:>9.1f} {r['emitted_per_s']:>9.0f}  {'yes' if r['holds'] else 'no'}{each}")
             return r
 
         for count in args.counts:
@@ -416,12 +433,17 @@ def main(argv: list[str]) -> int:
     if args.readme:
         cmd = ("fountain_bench realtime " + " ".join(argv)).strip()
         lines = [f"**Real time and start-up** (`{cmd}`; fountain, {what}, node + "
-                 f"{'bridge' if bridge else 'no bridge'}, {threads_text(args.threads)}; "
+                 f"{'bridge' if bridge else 'no bridge'}, {threads_text(args.threads)}"
+                 + (f", each count launched {args.rounds} times and judged by its median round" if args.rounds > 1 else "")
+                 + "; "
                  f"{load_line(' at the end')}):", "",
-                 f"| particles alive | sim s / wall s | clouds Hz | emitted per sim s (scene: {rate:g}) | holds |",
-                 "|---|---|---|---|---|"]
+                 f"| particles alive | sim s / wall s | clouds Hz | emitted per sim s (scene: {rate:g}) | holds |"
+                 + (" each round's sim s / wall s |" if args.rounds > 1 else ""),
+                 "|---|---|---|---|---|" + ("---|" if args.rounds > 1 else "")]
         lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {r['emitted_per_s']:.0f} | "
-                  f"{'yes' if r['holds'] else 'no'} |" for r in rows]
+                  f"{'yes' if r['holds'] else 'no'} |"
+                  + (f" {' / '.join(f'{f:.3f}' for f in r['round_factors'])} |" if args.rounds > 1 else "")
+                  for r in rows]
         lines += ["", f"- {summary}", f"- start-up, launch to first cloud (cache warm): {starts[-1]:.2f} s"]
         cfl = (f"-cfl{args.cfl:g}" if args.cfl is not None else "") + (f"-{args.step_speed}" if args.step_speed else "")
         update_readme(f"realtime-{args.solver or 'scene'}-t{args.threads}{cfl}", lines)

@@ -97,11 +97,22 @@ def test_scaling_takes_each_size_median_over_its_rounds():
 
 
 def test_realtime_quick_runs_node_and_bridge():
-    text = bench("realtime", "--quick", "--threads", "1", timeout=400.0)
+    text = bench("realtime", "--quick", "--threads", "1", "--rounds", "2", timeout=400.0)
     assert re.search(rf"start-up, launch to first cloud: {NUMBER} s", text), text
-    found = re.search(rf"^\s+3000\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+({NUMBER})\s+(yes|no)$",
-                      text, re.M)
-    assert found and 0 < float(found.group(1)) <= 310, text  # emitted per simulated second (rate 300)
+    found = re.search(rf"^\s+3000\s+{NUMBER}\s+{NUMBER}\s+({NUMBER})\s+{NUMBER}\s+{NUMBER}\s+({NUMBER})\s+(yes|no)"
+                      rf"  \(rounds ({NUMBER}) / ({NUMBER})\)$", text, re.M)
+    assert found and 0 < float(found.group(2)) <= 310, text  # emitted per simulated second (rate 300)
+    # the row is the slower round's (the lower middle of two)
+    assert float(found.group(1)) == min(float(found.group(4)), float(found.group(5))), text
+
+
+def test_realtime_judges_a_count_by_its_median_round():
+    from fountain_sim.bench.realtime import median_run
+
+    runs = [{"factor": f, "holds": f >= 0.98, "cloud_hz": 30.0} for f in (1.01, 0.91, 0.99)]
+    row = median_run(runs)
+    assert row["factor"] == 0.99 and row["holds"] and row["round_factors"] == [1.01, 0.91, 0.99]
+    assert median_run(runs[:2])["factor"] == 0.91  # of two, the lower
 
 
 def test_realtime_engine_times_the_engine_alone():
