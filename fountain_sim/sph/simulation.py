@@ -42,7 +42,7 @@ FORCE_FACTOR = 0.25
 #: threads took the same (0.83 / 0.85 ms at 32,768, 2.61 / 2.57 at 97,336).
 GRID_PARALLEL_MIN = 75000
 
-#: the same on TBB, whose workers wake in microseconds: the stage alone, 1 / 2 threads, on a sorted
+#: the same on TBB, whose workers join a loop within about 10 us: the stage alone, 1 / 2 threads, on a sorted
 #: state (2026-12-14, the fountain after one lifetime and the peer case rescaled): 1,840 particles
 #: 0.069 / 0.105 ms, 3,296 0.096 / 0.140, 4,096 0.104 / 0.133, but 10,648 0.248 / 0.220 and 32,768
 #: 0.80 / 0.59.
@@ -66,9 +66,9 @@ def _start_threads(a):
 
 def wakeups_are_slow() -> bool:
     """Whether numba runs its parallel loops on its OpenMP layer, whose sleeping workers
-    (OMP_WAIT_POLICY=PASSIVE, fountain_sim/__init__.py) take about 60 us to wake for each loop; TBB's
-    (numba's first choice, installed with fountain_sim) take a few. Where they are slow, small steps
-    and the grid stage run on one thread (``PressureSolver.parallel_min_particles``,
+    (OMP_WAIT_POLICY=PASSIVE, fountain_sim/__init__.py) take about 60-80 us to wake for each loop; TBB's
+    (numba's first choice, installed with fountain_sim) join 7-9 us late (``fountain_bench loops``). Where
+    they are slow, small steps and the grid stage run on one thread (``PressureSolver.parallel_min_particles``,
     ``GRID_PARALLEL_MIN``)."""
     if not _LAYER:
         try:
