@@ -307,6 +307,12 @@ def load_line(when: str = "") -> str:
             f"numba threading layer {numba.threading_layer()}")
 
 
+def middle_round(runs: list[dict], key: str) -> dict:
+    """The round whose ``key`` is the median of the rounds' (the lower middle one of an even number):
+    the round ``fountain_bench scaling`` and ``realtime`` report for a size or count run several times."""
+    return sorted(runs, key=lambda r: r[key])[(len(runs) - 1) // 2]
+
+
 def threads_text(count: int) -> str:
     """``1 thread``, ``2 threads``."""
     return f"{count} thread" + ("" if count == 1 else "s")

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from fountain_sim.bench.peers import ROOT, load_line, threads_text, update_readme
+from fountain_sim.bench.peers import ROOT, load_line, middle_round, threads_text, update_readme
 from fountain_sim.ros.domain import take_domain_id
 
 WORK = ROOT / "build" / "realtime"
@@ -297,8 +297,7 @@ def step_limits(sim, steps: int) -> dict:
 def median_run(runs: list[dict]) -> dict:
     """The round with the median real-time factor (the lower middle one for an even count), with every
     round's factor in ``round_factors`` (in the order run)."""
-    ordered = sorted(runs, key=lambda r: r["factor"])
-    row = dict(ordered[(len(ordered) - 1) // 2])
+    row = dict(middle_round(runs, "factor"))
     row["round_factors"] = [r["factor"] for r in runs]
     return row
 

@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from fountain_sim.bench.peers import ROOT, case_scene, load_line, threads_text, update_readme
+from fountain_sim.bench.peers import ROOT, case_scene, load_line, middle_round, threads_text, update_readme
 
 DEFAULT_SIZES = (10_000, 20_000, 50_000, 100_000, 200_000)
 
@@ -107,7 +107,7 @@ def over_rounds(runs: list[dict]) -> dict:
     """One size's rounds as one row: the median of their median ms/step (and of their stage medians),
     the fastest step of any, the largest peak RSS; the rounds' medians in ``rounds_ms``."""
     medians = [r["ms_per_step"] for r in runs]
-    middle = sorted(runs, key=lambda r: r["ms_per_step"])[(len(runs) - 1) // 2]
+    middle = middle_round(runs, "ms_per_step")
     row = dict(middle)
     row["ms_per_step"] = float(np.median(medians))
     row["ms_min"] = min(r["ms_min"] for r in runs)
