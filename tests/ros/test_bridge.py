@@ -135,7 +135,10 @@ def test_keeps_running_when_the_publisher_stops_and_restarts(start_bridge, start
     assert bridge.wait_for_log("no cloud for", timeout=30), bridge.log()
     assert bridge.alive()
 
-    second = start_publisher(2000, start_time=0.0)  # a restart: simulation time starts over
+    # a restart: simulation time starts over. It waits for the bridge's subscription: under load its first
+    # cloud reached the bridge 1.9 s after the launch once, and a publisher that did not wait had sent its
+    # time past the first one's by then (a fresh-clone CI run, fourteenth session)
+    second = start_publisher(2000, start_time=0.0, wait_subscriber=True)
     assert bridge.wait_for_log("went back", timeout=60), bridge.log()
     assert bridge.log().count("receiving clouds") == 2
     assert ros.spin_until(lambda: dropped_topic, timeout=10), bridge.log()
