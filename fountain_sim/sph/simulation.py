@@ -67,7 +67,7 @@ def _start_threads(a):
 def wakeups_are_slow() -> bool:
     """Whether numba runs its parallel loops on its OpenMP layer, whose sleeping workers
     (OMP_WAIT_POLICY=PASSIVE, fountain_sim/__init__.py) take about 60-80 us to wake for each loop; TBB's
-    (numba's first choice, installed with fountain_sim) join 7-9 us late (``fountain_bench loops``). Where
+    (numba's first choice, installed with fountain_sim) join 7-12 us late (``fountain_bench loops``). Where
     they are slow, small steps and the grid stage run on one thread (``PressureSolver.parallel_min_particles``,
     ``GRID_PARALLEL_MIN``)."""
     if not _LAYER:

@@ -167,7 +167,7 @@ def test_time_step_obeys_cfl_force_criterion_and_cap():
 
 def test_numba_runs_on_its_tbb_layer():
     """fountain_sim installs tbb and preloads its library (fountain_sim/__init__.py), so numba's parallel
-    loops run on TBB, whose workers join a loop 7-9 us late (OpenMP's sleeping ones: 60-80 us;
+    loops run on TBB, whose workers join a loop 7-12 us late (OpenMP's sleeping ones: 60-80 us;
     ``fountain_bench loops``)."""
     import numba
 
