@@ -19,11 +19,12 @@ def _preload_tbb() -> None:
     layer, which numba tries first, loads without LD_LIBRARY_PATH naming that folder.
 
     Why TBB: a step runs 20-50 parallel loops, and OpenMP's sleeping workers take about 60-80 us to wake
-    for each; TBB's second worker joins a loop some 7-12 us late (``fountain_bench loops``). Measured 2026-12-14 (docs/speed.md): the 9,663-particle DFSPH fountain at
-    2 threads 11.4 -> 8.6 ms per step, and 2 threads pay from about 500 particles on (the smallest
-    fountain, 1,840 particles: 2.3 -> 2.0 ms), where OpenMP's needed 8,000-20,000 (the one-thread
-    fallback of ``Simulation.step``). With a busy process beside it, TBB's 2 threads ran no slower than
-    one thread. Without the library numba uses OpenMP, as before."""
+    for each; TBB's second worker joins a loop some 7-12 us late (``fountain_bench loops``). Measured
+    2026-12-14 (docs/speed.md): the 9,663-particle DFSPH fountain at 2 threads 11.4 -> 8.6 ms per step,
+    and 2 threads pay from about 500 particles on (the smallest fountain, 1,840 particles: 2.3 -> 2.0
+    ms), where OpenMP's needed 8,000-20,000 (the one-thread fallback of ``Simulation.step``). With a
+    busy process beside it, TBB's 2 threads ran no slower than one thread. Without the library numba
+    uses OpenMP, as before."""
     lib = Path(sys.prefix) / "lib" / "libtbb.so.12"
     if lib.exists():
         try:
