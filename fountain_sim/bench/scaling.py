@@ -191,7 +191,8 @@ def main(argv: list[str]) -> int:
     if args.readme:
         cmd = ("fountain_bench scaling " + " ".join(argv)).strip()
         lines = [f"**Growth and memory** (`{cmd}`; {args.solver}, {threads_text(args.threads)}, "
-                 f"{len(rows[0]['rounds_ms'])} rounds; {load_line(' at the end')}):", "",
+                 f"{len(rows[0]['rounds_ms'])} round{'s' if len(rows[0]['rounds_ms']) > 1 else ''}; "
+                 f"{load_line(' at the end')}):", "",
                  "| fluid particles | boundary particles | ms/step (median over rounds) | each round's median ms | "
                  "fastest step ms | µs/particle-step | peak RSS MiB |", "|---|---|---|---|---|---|---|"]
         lines += [f"| {r['fluid']} | {r['boundary']} | {r['ms_per_step']:.1f} | "
