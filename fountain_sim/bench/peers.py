@@ -313,6 +313,23 @@ def middle_round(runs: list[dict], key: str) -> dict:
     return sorted(runs, key=lambda r: r[key])[(len(runs) - 1) // 2]
 
 
+def at_least_one(text: str) -> int:
+    """An argparse type: a whole number of at least 1 (``--rounds``, ``--threads``), with an error that
+    says so."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: a whole number of at least 1")
+    return value
+
+
+def joined(values, digits: int) -> str:
+    """Each round's value, ``0.991 / 0.997 / 1.001`` (the rounds' spread, as the README gives it)."""
+    return " / ".join(f"{v:.{digits}f}" for v in values)
+
+
 def threads_text(count: int) -> str:
     """``1 thread``, ``2 threads``."""
     return f"{count} thread" + ("" if count == 1 else "s")
@@ -354,7 +371,7 @@ def round_summary(solver: str, rounds: list[dict | None]) -> str:
     done = [r for r in rounds if r is not None]
     if not done:
         return f"{solver}: no ratio in any of {len(rounds)} rounds"
-    parts = [f"{name} ours/theirs " + " / ".join(f"{r[key]:.2f}" for r in done)
+    parts = [f"{name} ours/theirs " + joined((r[key] for r in done), 2)
              + f" (median {float(np.median([r[key] for r in done])):.2f})" for name, key in RATIOS]
     return f"{solver} over {len(done)} of {len(rounds)} rounds: " + "; ".join(parts)
 
@@ -380,9 +397,9 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fountain_bench peers", description=__doc__.splitlines()[0])
     parser.add_argument("--solvers", nargs="+", default=["dfsph", "wcsph"], choices=sorted(PEER_METHOD))
     parser.add_argument("--seconds", type=float, default=1.0, help="simulated seconds (default 1.0)")
-    parser.add_argument("--threads", type=int, default=2, help="threads of both sides (default 2)")
+    parser.add_argument("--threads", type=at_least_one, default=2, help="threads of both sides (default 2)")
     parser.add_argument("--quick", action="store_true", help="a 10^3 block for 0.02 s (smoke test)")
-    parser.add_argument("--rounds", type=int, default=1, help="alternate the two sides this many times per "
+    parser.add_argument("--rounds", type=at_least_one, default=1, help="alternate the two sides this many times per "
                         "pair and report each round's ratios and their median (default 1)")
     parser.add_argument("--install", action="store_true", help="install SPlisHSPlasH first (launch_scripts/install_peers)")
     parser.add_argument("--no-peer", action="store_true", help="our side only")
@@ -393,8 +410,6 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     if args.worker:
         return _worker(*args.worker)
-    if args.rounds < 1:
-        parser.error("--rounds must be at least 1")
     os.environ["OMP_NUM_THREADS"] = str(args.threads)
     if args.install:
         rc = subprocess.run([str(ROOT / "launch_scripts" / "install_peers")]).returncode

@@ -38,7 +38,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from fountain_sim.bench.peers import ROOT, load_line, middle_round, threads_text, update_readme
+from fountain_sim.bench.peers import (ROOT, at_least_one, joined, load_line, middle_round, threads_text,
+                                      update_readme)
 from fountain_sim.ros.domain import take_domain_id
 
 WORK = ROOT / "build" / "realtime"
@@ -322,7 +323,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--counts", type=int, nargs="+", default=[1500, 3000, 5000, 8000, 10000, 12000],
                         help="particle counts to try, ascending (basin water + steady spray)")
     parser.add_argument("--window", type=float, default=6.0, help="wall seconds measured per count")
-    parser.add_argument("--threads", type=int, default=2, help="the node's numba threads")
+    parser.add_argument("--threads", type=at_least_one, default=2, help="the node's numba threads")
     parser.add_argument("--solver", choices=("wcsph", "dfsph"), help="run the fountain with this solver "
                         "(its default settings) instead of the scene's own")
     parser.add_argument("--cfl", type=float, help="the time-step factor time.cfl (the scene's: 0.4), with "
@@ -333,7 +334,7 @@ def main(argv: list[str]) -> int:
                         "between the largest count that held and the first that did not")
     parser.add_argument("--no-bridge", action="store_true", help="run the node alone")
     parser.add_argument("--startup-runs", type=int, default=2, help="launches timed (the first warms the cache)")
-    parser.add_argument("--rounds", type=int, default=1, help="launches of each count, in a row; the count is "
+    parser.add_argument("--rounds", type=at_least_one, default=1, help="launches of each count, in a row; the count is "
                         "judged by the round with the median factor")
     parser.add_argument("--engine", action="store_true", help="time the engine alone on each count instead "
                         "(no node, no bridge): ms per step, dt, the factor it could reach, per-stage ms")
@@ -391,7 +392,7 @@ def main(argv: list[str]) -> int:
 
         def run(count: int) -> dict | None:
             runs = []
-            for _ in range(max(1, args.rounds)):
+            for _ in range(args.rounds):
                 try:
                     runs.append(realtime_run(listener, count, args.solver, args.threads, args.window, bridge,
                                              args.cfl, args.step_speed))
@@ -400,7 +401,7 @@ def main(argv: list[str]) -> int:
                     return None
             r = median_run(runs)
             rows.append(r)
-            each = f"  (rounds {' / '.join(f'{f:.3f}' for f in r['round_factors'])})" if len(runs) > 1 else ""
+            each = f"  (rounds {joined(r['round_factors'], 3)})" if len(runs) > 1 else ""
             print(f"{count:>6} {r['particles']:>6} {r['initial']:>8} {r['factor']:>12.3f} {r['factor_min']:>10.3f} "
                   f"{r['cloud_hz']:>9.1f} {r['emitted_per_s']:>9.0f}  {'yes' if r['holds'] else 'no'}{each}")
             return r
@@ -441,7 +442,7 @@ def main(argv: list[str]) -> int:
                  "|---|---|---|---|---|" + ("---|" if args.rounds > 1 else "")]
         lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {r['emitted_per_s']:.0f} | "
                   f"{'yes' if r['holds'] else 'no'} |"
-                  + (f" {' / '.join(f'{f:.3f}' for f in r['round_factors'])} |" if args.rounds > 1 else "")
+                  + (f" {joined(r['round_factors'], 3)} |" if args.rounds > 1 else "")
                   for r in rows]
         lines += ["", f"- {summary}", f"- start-up, launch to first cloud (cache warm): {starts[-1]:.2f} s"]
         cfl = (f"-cfl{args.cfl:g}" if args.cfl is not None else "") + (f"-{args.step_speed}" if args.step_speed else "")

@@ -25,7 +25,8 @@ import time
 
 import numpy as np
 
-from fountain_sim.bench.peers import ROOT, case_scene, load_line, middle_round, threads_text, update_readme
+from fountain_sim.bench.peers import (ROOT, at_least_one, case_scene, joined, load_line, middle_round, threads_text,
+                                      update_readme)
 
 DEFAULT_SIZES = (10_000, 20_000, 50_000, 100_000, 200_000)
 
@@ -130,10 +131,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--solver", default="wcsph", choices=("wcsph", "dfsph"))
     parser.add_argument("--steps", type=int, default=20, help="timed steps per size (median printed)")
     parser.add_argument("--warmup", type=int, default=3, help="untimed steps first")
-    parser.add_argument("--rounds", type=int, default=None,
+    parser.add_argument("--rounds", type=at_least_one, default=None,
                         help="times each size is measured, the sizes in turn (its median over them is fitted; "
                              "default 3, with --quick 1)")
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=at_least_one, default=2)
     parser.add_argument("--memory-seconds", type=float, default=1.5, help="simulated seconds of the memory window")
     parser.add_argument("--quick", action="store_true", help="two tiny sizes, 3 steps, a short memory window")
     parser.add_argument("--readme", action="store_true", help="write the results into README.md's speed section")
@@ -159,7 +160,7 @@ def main(argv: list[str]) -> int:
             f"{'peak MiB':>8}  stages ms (median)")
     print(head)
     runs: list[list[dict]] = [[] for _ in args.sizes]
-    for round_ in range(max(1, args.rounds)):
+    for round_ in range(args.rounds):
         for k, size in enumerate(args.sizes):
             n_side = max(4, round(size ** (1.0 / 3.0)))
             r = _child(["size", str(n_side), args.solver, str(args.steps), str(args.warmup), str(args.threads)])
@@ -196,7 +197,7 @@ def main(argv: list[str]) -> int:
                  "| fluid particles | boundary particles | ms/step (median over rounds) | each round's median ms | "
                  "fastest step ms | µs/particle-step | peak RSS MiB |", "|---|---|---|---|---|---|---|"]
         lines += [f"| {r['fluid']} | {r['boundary']} | {r['ms_per_step']:.1f} | "
-                  f"{' / '.join(f'{x:.1f}' for x in r['rounds_ms'])} | {r['ms_min']:.1f} | "
+                  f"{joined(r['rounds_ms'], 1)} | {r['ms_min']:.1f} | "
                   f"{1e3 * r['ms_per_step'] / r['fluid']:.2f} | {r['peak_rss_mb']:.0f} |" for r in rows]
         lines += ["", f"- fitted exponent: ms/step ~ N^{exponent:.3f} in fluid particles (fastest steps: "
                   f"N^{of_min:.3f}; median against fluid + boundary: ^{with_walls:.3f})",

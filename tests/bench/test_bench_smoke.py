@@ -195,3 +195,15 @@ def test_realtime_bisects_between_the_last_count_that_held_and_the_first_that_di
     assert bisect_counts(holds, 1500, 2500, 4) == 2125 and tried == [2000, 2250, 2125, 2187]
     assert bisect_counts(lambda c: None, 1500, 2500, 3) == 1500  # a run that failed stops the search
     assert bisect_counts(holds, 1500, 1501, 3) == 1500           # nothing left between them
+
+
+@pytest.mark.parametrize("command", ["peers", "scaling", "realtime"])
+@pytest.mark.parametrize("option, value", [("--rounds", "0"), ("--threads", "two")])
+def test_a_count_below_one_is_refused_with_its_name_and_what_is_allowed(command, option, value, capsys):
+    import importlib
+
+    module = importlib.import_module(f"fountain_sim.bench.{command}")
+    with pytest.raises(SystemExit) as stop:
+        module.main([option, value])
+    assert stop.value.code == 2
+    assert f"argument {option}: {value!r} is not allowed: a whole number of at least 1" in capsys.readouterr().err
