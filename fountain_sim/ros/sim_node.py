@@ -67,6 +67,9 @@ from ..settings import Setting, SettingError, SettingGroup, suggestion
 from . import (CLOCK_TOPIC, FIRST_CLOUD_LOG, GEOMETRY_TOPIC, PARTICLE_MARKER_NS, PARTICLES_TOPIC, SIM_NODE_NAME,
                STATS_TOPIC, params, pointcloud)
 
+#: The cores numba may use (its NUMBA_NUM_THREADS, which defaults to the machine's).
+_CORES = int(os.environ.get("NUMBA_NUM_THREADS", os.cpu_count() or 1))
+
 #: The node's own settings; they become ROS parameters exactly as the engine's do.
 NODE_SETTINGS = SettingGroup([
     Setting("scene", "str", "fountain", "scene to run: a built-in name or a path to a scene YAML file; "
@@ -81,10 +84,10 @@ NODE_SETTINGS = SettingGroup([
     Setting("stats_rate", "float", 5.0, "rate of /fountain/stats", unit="Hz", minimum=0.1, maximum=100.0),
     Setting("frame_id", "str", "fountain", "frame of the published cloud, stats and geometry"),
     Setting("publish_clock", "bool", True, "publish simulation time on /clock"),
-    Setting("threads", "int", 1, "threads the numba kernels use at most (0: all cores). 1 is the default: "
-            "the bridge and a viewer share the cores, and with the bridge on, 2 threads held about the same "
-            "real-time factor as 1 (docs/speed.md)", minimum=0,
-            maximum=int(os.environ.get("NUMBA_NUM_THREADS", os.cpu_count() or 1))),
+    Setting("threads", "int", min(2, _CORES), "threads the numba kernels use at most (0: all cores). 2 is the "
+            "default (1 on one core): on 2 cores, with the bridge on, 2 threads held a larger real-time factor "
+            "than 1 in every fountain measured (docs/speed.md); more were not measured", minimum=0,
+            maximum=_CORES),
 ])
 
 def engine_settings(scene) -> SettingGroup:
