@@ -46,6 +46,11 @@ DAM_T_END = 3.0  # non-dimensional end time T (the front is then near Z = 3.5)
 DAM_SOUND_SPEED = 10.0 * math.sqrt(2 * G * 2 * DAM_A)
 
 
+#: the RunConfig fields a sweep varies one at a time around a case's defaults (spacing and cfl are swept
+#: as series)
+KNOBS = ("kernel", "stiffness", "wall_gap", "sweep", "step_speed", "pair_rows")
+
+
 @dataclass
 class RunConfig:
     """One point of a sweep. None keeps the case's default."""
@@ -59,10 +64,11 @@ class RunConfig:
     wall_gap: float | None = None   # ``fluid.wall_gap``, in particle spacings
     sweep: str | None = None        # ``dfsph.sweep`` (gauss_seidel | jacobi), DFSPH only
     step_speed: str | None = None   # ``time.step_speed`` (particle | closing)
+    pair_rows: str | None = None    # ``dfsph.pair_rows`` (fixed16 | float32 | float64), DFSPH only
 
     def label(self) -> str:
         parts = [self.solver]
-        for key in ("spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "step_speed"):
+        for key in ("spacing", "cfl") + KNOBS:
             val = getattr(self, key)
             if val is not None:
                 parts.append(f"{key}={val:g}" if isinstance(val, float) else f"{key}={val}")
@@ -206,7 +212,8 @@ def scene_for(case: str, config: RunConfig | None = None) -> Scene:
     """The case's scene with the config's overrides, validated like any scene.
 
     spacing, kernel, wall_gap: ``fluid.spacing``, ``fluid.kernel``, ``fluid.wall_gap``. stiffness:
-    ``fluid.stiffness`` (WCSPH). sweep: ``dfsph.sweep`` (DFSPH). step_speed: ``time.step_speed``.
+    ``fluid.stiffness`` (WCSPH). sweep, pair_rows: ``dfsph.sweep``, ``dfsph.pair_rows`` (DFSPH).
+    step_speed: ``time.step_speed``.
     cfl: ``set_cfl`` (``time.cfl``, and ``time.dt_max`` scaled with it).
     solver 'dfsph' drops the WCSPH-only settings and replaces artificial viscosity (keyed to a sound
     speed DFSPH does not have) by the Laplacian viscosity it amounts to,
@@ -233,10 +240,11 @@ def scene_for(case: str, config: RunConfig | None = None) -> Scene:
             _to_dfsph(d)
     elif c.solver != "none":
         raise ValueError("case 'jet' is ballistic: solver must be 'none'")
-    if c.sweep is not None:
-        if c.solver != "dfsph":
-            raise ValueError("sweep applies to solver 'dfsph' only")
-        d.setdefault("dfsph", {})["sweep"] = c.sweep
+    for key in ("sweep", "pair_rows"):
+        if getattr(c, key) is not None:
+            if c.solver != "dfsph":
+                raise ValueError(f"{key} applies to solver 'dfsph' only")
+            d.setdefault("dfsph", {})[key] = getattr(c, key)
     if c.step_speed is not None:
         d.setdefault("time", {})["step_speed"] = c.step_speed
     spacing = fluid.get("spacing", 0.02)

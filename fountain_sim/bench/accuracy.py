@@ -25,12 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from fountain_sim.bench.readme import rewrite_section
-from fountain_sim.validation import DAM_A, G, RunConfig, convergence_order, martin_moyce, run
+from fountain_sim.validation import DAM_A, KNOBS, G, RunConfig, convergence_order, martin_moyce, run
 
 #: the error each case is plotted and ranked by
 PRIMARY = {"hydrostatic": "density_error_mean", "hydrostatic_profile": "pressure_profile_error",
            "dam_break": "front_rms_error", "jet": "apex_error", "fountain": "apex_error"}
 REPO = Path(__file__).resolve().parents[2]
+#: DFSPH's pair-row entries other than its default 16-bit fixed point (``dfsph.pair_rows``)
+PAIR_ROWS = ("float32", "float64")
 
 
 def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
@@ -43,6 +45,7 @@ def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
                 runs.append(("hydrostatic", RunConfig(solver, spacing=s, cfl=0.4)))
             for k in (5, 10):
                 runs.append(("dam_break", RunConfig(solver, spacing=DAM_A / k, cfl=0.4)))
+        runs.append(("hydrostatic", RunConfig("dfsph", spacing=0.06, cfl=0.4, pair_rows="float64")))
         runs += [("jet", RunConfig("none", cfl=c)) for c in (0.2, 0.8)]
         runs.append(("fountain", RunConfig("dfsph", spacing=0.04, cfl=0.4, duration=0.3)))
         return runs
@@ -54,6 +57,7 @@ def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
         runs.append(("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=0.4, kernel="wendland")))
         runs.append(("hydrostatic", RunConfig(solver, spacing=base_tank, cfl=0.4, wall_gap=0.0)))
     runs.append(("hydrostatic", RunConfig("dfsph", spacing=base_tank, cfl=0.4, sweep="gauss_seidel")))
+    runs += [("hydrostatic", RunConfig("dfsph", spacing=base_tank, cfl=0.4, pair_rows=p)) for p in PAIR_ROWS]
     runs += [("hydrostatic", RunConfig("wcsph", spacing=base_tank, cfl=0.4, stiffness=b)) for b in (21250.0, 340000.0)]
     for solver in solvers:
         for k in (5, 10, 15, 20):
@@ -62,6 +66,7 @@ def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
         runs.append(("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, kernel="wendland")))
         runs.append(("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, wall_gap=0.0)))
     runs.append(("dam_break", RunConfig("dfsph", spacing=base_dam, cfl=0.4, sweep="gauss_seidel")))
+    runs += [("dam_break", RunConfig("dfsph", spacing=base_dam, cfl=0.4, pair_rows=p)) for p in PAIR_ROWS]
     runs += [("dam_break", RunConfig(solver, spacing=base_dam, cfl=0.4, step_speed="closing")) for solver in solvers]
     runs += [("dam_break", RunConfig("wcsph", spacing=base_dam, cfl=0.4, stiffness=b)) for b in (35000.0, 560000.0)]
     runs += [("jet", RunConfig("none", cfl=c)) for c in (0.1, 0.2, 0.4, 0.8)]
@@ -105,11 +110,17 @@ def run_sweep(runs, progress: bool = True) -> list:
 
 
 # ---------------------------------------------------------------------------------- outputs
-COLUMNS = ("case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "step_speed",
-           "density_error_mean",
-           "density_error_max", "pressure_profile_error", "front_rms_error", "apex_error", "mass_balance_error",
-           "wall_per_sim_s", "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations", "particles",
-           "wall_s", "simulated_s")
+#: the settings of a run, as the CSV and the table give them
+SETTING_COLUMNS = ("case", "solver", "spacing", "cfl") + KNOBS
+COLUMNS = SETTING_COLUMNS + (
+    "density_error_mean", "density_error_max", "pressure_profile_error", "front_rms_error", "apex_error",
+    "mass_balance_error", "wall_per_sim_s", "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations",
+    "particles", "wall_s", "simulated_s")
+#: the measured columns of the README's table, with their headers
+TABLE_COLUMNS = {"density_error_mean": "density err mean", "density_error_max": "density err max",
+                 "pressure_profile_error": "p-profile err", "front_rms_error": "front RMS [a]",
+                 "apex_error": "apex err", "wall_per_sim_s": "s/s", "ms_per_step": "ms/step",
+                 "particle_steps_per_s": "particle-steps/s", "steps": "steps", "solver_iterations": "iterations"}
 
 
 def write_csv(results, path: Path) -> None:
@@ -192,10 +203,8 @@ def write_plot(results, path: Path) -> None:
 
 
 def _at_defaults(config) -> bool:
-    """Whether a run keeps the case's kernel, stiffness, wall gap, sweep and step speed (the knobs varied one at
-    a time)."""
-    return (config.kernel is None and config.stiffness is None and config.wall_gap is None and config.sweep is None
-            and config.step_speed is None)
+    """Whether a run keeps the case's value of every knob varied one at a time (``validation.KNOBS``)."""
+    return all(getattr(config, knob) is None for knob in KNOBS)
 
 
 def _series(results, case: str, solver: str) -> list:
@@ -253,10 +262,13 @@ def _knob_prices(results, knob: str, value, with_: str, without: str) -> list[st
         if base:
             b = base[0]
             key, what = keys[r.case]
+            mean = "density_error_mean"
+            compression = (f" (mean density error {100 * b.errors[mean]:.3g} against {100 * r.errors[mean]:.3g} %)"
+                           if r.case == "hydrostatic" else "")
+            where = f"spacing {r.config.spacing:g} m" if r.config.spacing is not None else "the scene's spacing"
             out.append(f"{r.config.solver.upper()} {what} {b.errors[key]:.3g} {with_} against {r.errors[key]:.3g} "
-                       f"{without}, at {b.wall_per_sim_s:.3g} against {r.wall_per_sim_s:.3g} s/s and {b.steps} "
-                       f"against {r.steps} steps (" + (f"spacing {r.config.spacing:g} m" if r.config.spacing
-                                                        is not None else "the scene's spacing") + ")")
+                       f"{without}{compression}, at {b.wall_per_sim_s:.3g} against {r.wall_per_sim_s:.3g} s/s and "
+                       f"{b.steps} against {r.steps} steps ({where})")
     return out
 
 
@@ -313,6 +325,11 @@ def _reading(results) -> list[str]:
     if sweeps:
         out.append("- The constant-density solve's iteration (`dfsph.sweep`, default jacobi as SPlisHSPlasH's; "
                    "gauss_seidel): " + "; ".join(sweeps) + ".")
+    rows = [line for entries in PAIR_ROWS
+            for line in _knob_prices(results, "pair_rows", entries, "with 16-bit rows", f"with {entries} rows")]
+    if rows:
+        out.append("- What DFSPH's 16-bit pair rows cost (`dfsph.pair_rows`, default fixed16: V_j grad W_ij in "
+                   "16-bit fixed point; float32 and float64 hold it as it is): " + "; ".join(rows) + ".")
     speeds = _knob_prices(results, "step_speed", "closing", "with the particle speed", "with closing speeds")
     if speeds:
         out.append("- The speed the CFL condition takes (`time.step_speed`, default particle: the fastest particle "
@@ -354,18 +371,13 @@ def markdown(results, command: str, seconds: float) -> str:
         lines += ["", "**Convergence with resolution** (error ~ spacing^order, least squares over the spacing "
                   "series at CFL 0.4):", "", "| case | error | solver | order | errors |",
                   "| --- | --- | --- | --- | --- |"] + orders
-    lines += ["", "<details><summary>Every run</summary>", "",
-              "| case | solver | spacing | cfl | kernel | stiffness | wall gap | sweep | step speed | density err mean | "
-              "density err max | p-profile err | front RMS [a] | apex err | s/s | ms/step | particle-steps/s | steps | "
-              "iterations |",
-              "| " + " | ".join(["---"] * 19) + " |"]
+    keys = SETTING_COLUMNS + tuple(TABLE_COLUMNS)
+    heads = [k.replace("_", " ") for k in SETTING_COLUMNS] + list(TABLE_COLUMNS.values())
+    lines += ["", "<details><summary>Every run</summary>", "", "| " + " | ".join(heads) + " |",
+              "| " + " | ".join(["---"] * len(heads)) + " |"]
     for r in results:
         row = r.row()
-        lines.append("| " + " | ".join(_fmt(row.get(k)) for k in (
-            "case", "solver", "spacing", "cfl", "kernel", "stiffness", "wall_gap", "sweep", "step_speed",
-            "density_error_mean",
-            "density_error_max", "pressure_profile_error", "front_rms_error", "apex_error", "wall_per_sim_s",
-            "ms_per_step", "particle_steps_per_s", "steps", "solver_iterations")) + " |")
+        lines.append("| " + " | ".join(_fmt(row.get(k)) for k in keys) + " |")
     lines += ["", "</details>"]
     return "\n".join(lines) + "\n"
 

@@ -25,7 +25,11 @@ docs/speed.md, ninth session):
                      to wall particle b (the wall extrapolation of Adami et al. 2012, eq. 27)
 
 Rounding to nearest is odd (round(-x) = -round(x)), so the two entries of a pair of equal volumes
-stay exact opposites and the sweeps keep conserving momentum pair by pair. Per particle the sums the
+stay exact opposites and the sweeps keep conserving momentum pair by pair.
+
+The fixed point is an accuracy knob (``dfsph.pair_rows``, ``ENTRY_TYPES``): ``float32`` or ``float64``
+rows hold V_j grad W_ij itself (unit 1, no rounding; ``float64`` makes the wall rows float64 too), so
+the accuracy sweep can price what the 16-bit entries cost against exact ones. Per particle the sums the
 solvers need without walking the rows again:
 
     fluid_sum_i = sum_j V_j grad W_ij,  fluid_sq_i = sum_j |V_j grad W_ij|^2,  wall_sum_i = sum_b wall_ib,
@@ -40,7 +44,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import overload
 
 from .kernels import FASTMATH, kernel_grad_factor, kernel_gradients
 
@@ -48,6 +53,9 @@ from .kernels import FASTMATH, kernel_grad_factor, kernel_gradients
 NO_WALL = 1.0e30
 #: the fixed-point value of the largest possible gradient entry
 FIXED_MAX = 32767
+#: the entry types of the fluid rows (``dfsph.pair_rows``): 16-bit fixed point (the default), or the value
+#: itself in float32 or float64
+ENTRY_TYPES = {"fixed16": np.int16, "float32": np.float32, "float64": np.float64}
 #: the largest offset j - i the narrow index holds
 NARROW_REACH = 32767
 #: blocks of particles whose farthest offsets are found apart, then in block order
@@ -62,10 +70,16 @@ def gradient_bound(h: float, kind: int) -> float:
     return 1.01 * float(np.abs(kernel_gradients(d, h, kind)[:, 0]).max())
 
 
-@njit(cache=True, inline="always")
-def _fixed(x):
-    """x rounded to the nearest integer (odd: -x gives the opposite), clamped to +-FIXED_MAX."""
-    return min(max(np.rint(x), -FIXED_MAX), FIXED_MAX)
+def _entry(x, rows):
+    """The entry of ``rows`` that holds x [unit]: for integer rows x rounded to the nearest integer (odd:
+    -x gives the opposite) and clamped to +-FIXED_MAX, for float rows x itself (chosen when compiled)."""
+
+
+@overload(_entry, inline="always")
+def _entry_for(x, rows):
+    if isinstance(rows.dtype, types.Integer):
+        return lambda x, rows: min(max(np.rint(x), -FIXED_MAX), FIXED_MAX)
+    return lambda x, rows: x
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -106,9 +120,9 @@ def _fill_row(i, pos, mass, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, inv_r
         d2 = zi - pos[j, 2]
         f = mass[j] * inv_rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
         a0, a1, a2 = f * d0, f * d1, f * d2
-        fluid[i, 0, k] = _fixed(a0 * inv_unit)
-        fluid[i, 1, k] = _fixed(a1 * inv_unit)
-        fluid[i, 2, k] = _fixed(a2 * inv_unit)
+        fluid[i, 0, k] = _entry(a0 * inv_unit, fluid)
+        fluid[i, 1, k] = _entry(a1 * inv_unit, fluid)
+        fluid[i, 2, k] = _entry(a2 * inv_unit, fluid)
         sx += a0
         sy += a1
         sz += a2
@@ -154,22 +168,26 @@ def _fill_row(i, pos, mass, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, inv_r
 
 class PairCache:
     """The per-pair gradient rows of the current step (see the module docstring): ``index`` offsets
-    (int16, or int32 while a pair lies further apart), ``fluid`` in int16 units of ``unit`` [1/m],
-    the wall rows float32, the per-particle sums float64."""
+    (int16, or int32 while a pair lies further apart), ``fluid`` in units of ``unit`` [1/m] (int16 for
+    ``fixed16``, the default; float32 or float64 with unit 1), the wall rows float32 (float64 with
+    ``float64``), the per-particle sums float64."""
 
     def __init__(self):
         self.unit = 1.0
         #: the largest |j - i| of the last fill
         self.farthest = 0
+        #: the fluid rows' entry type, a key of ENTRY_TYPES
+        self.entries = "fixed16"
         self._bound = (None, 0.0)
         self._alloc(0, 0, 0, np.int16)
 
     def _alloc(self, capacity: int, width: int, wall_width: int, index_dtype) -> None:
         self.shape = (capacity, width, wall_width)
+        wall_type = np.float64 if self.entries == "float64" else np.float32
         self.index = np.zeros((capacity, width), dtype=index_dtype)
-        self.fluid = np.zeros((capacity, 3, width), dtype=np.int16)
-        self.wall = np.zeros((capacity, 3, wall_width), dtype=np.float32)
-        self.wall_up = np.zeros((capacity, wall_width), dtype=np.float32)
+        self.fluid = np.zeros((capacity, 3, width), dtype=ENTRY_TYPES[self.entries])
+        self.wall = np.zeros((capacity, 3, wall_width), dtype=wall_type)
+        self.wall_up = np.zeros((capacity, wall_width), dtype=wall_type)
         self.fluid_sum = np.zeros((capacity, 3))
         self.fluid_sq = np.zeros(capacity)
         self.wall_sum = np.zeros((capacity, 3))
@@ -180,22 +198,29 @@ class PairCache:
         """The first ``count`` entries of particle i's fluid row as V_j grad W_ij [1/m], (count, 3)."""
         return self.fluid[i, :, :count].T.astype(np.float64) * self.unit
 
-    def update(self, sim) -> None:
+    def update(self, sim, entries: str = "fixed16") -> None:
         """Fill the rows of the ``sim.pool.n`` alive particles from ``sim.neighbours`` (after
-        ``sim.compute_density()``); V = m / rho0 with the current ``fluid.rest_density``. The rows
-        widen (never narrow) to the fullest row of this step; the index widens to int32 for a step
-        whose farthest pair does not fit int16 (filled again) and narrows back when it fits."""
+        ``sim.compute_density()``); V = m / rho0 with the current ``fluid.rest_density``; ``entries``
+        (a key of ENTRY_TYPES) the fluid rows' type. The rows widen (never narrow) to the fullest row
+        of this step; the index widens to int32 for a step whose farthest pair does not fit int16
+        (filled again) and narrows back when it fits."""
         nl, a, b, n = sim.neighbours, sim.pool.arrays, sim.walls, sim.pool.n
         rho0 = sim.values["fluid.rest_density"]
-        key = (sim.support, sim.kernel)
-        if self._bound[0] != key:
-            self._bound = (key, gradient_bound(*key))
-        volume = float(a["mass"][:n].max()) / rho0 if n else 1.0
-        self.unit = max(volume * self._bound[1], 1e-300) / FIXED_MAX
+        if entries == "fixed16":
+            key = (sim.support, sim.kernel)
+            if self._bound[0] != key:
+                self._bound = (key, gradient_bound(*key))
+            volume = float(a["mass"][:n].max()) / rho0 if n else 1.0
+            self.unit = max(volume * self._bound[1], 1e-300) / FIXED_MAX
+        else:
+            self.unit = 1.0
         shape = (max(nl.nbr.shape[0], self.shape[0]), max(nl.fullest, self.shape[1]),
                  max(nl.fullest_wall, self.shape[2]))
         narrow = self.farthest <= NARROW_REACH
-        if shape != self.shape:
+        if entries != self.entries:  # another entry type (a live change): new rows
+            self.entries = entries
+            self._alloc(*shape, np.int16 if narrow else np.int32)
+        elif shape != self.shape:
             self._alloc(*shape, np.int16 if narrow else np.int32)
         elif narrow != (self.index.dtype == np.int16):
             self.index = np.zeros(self.index.shape, dtype=np.int16 if narrow else np.int32)

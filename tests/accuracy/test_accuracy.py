@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import re
 import subprocess
 import sys
 
@@ -128,6 +129,11 @@ def test_jet_apex_and_fountain_mass_balance():
 def test_scene_for_rejects_bad_combinations():
     with pytest.raises(ValueError, match="wcsph"):
         scene_for("hydrostatic", RunConfig("dfsph", stiffness=1000.0))
+    with pytest.raises(ValueError, match="pair_rows applies to solver 'dfsph' only"):
+        scene_for("hydrostatic", RunConfig("wcsph", pair_rows="float64"))
+    with pytest.raises(SceneError) as e:
+        scene_for("hydrostatic", RunConfig("dfsph", pair_rows="float16"))
+    assert e.value.key == "dfsph.pair_rows" and "fixed16" in str(e.value)
     with pytest.raises(ValueError, match="ballistic"):
         scene_for("jet", RunConfig("wcsph"))
     with pytest.raises(SceneError) as e:
@@ -153,6 +159,9 @@ def test_quick_report_is_well_formed(tmp_path):
     md = (tmp_path / "accuracy.md").read_text()
     assert "| case | solver | spacing |" in md and "docs/images/accuracy.png" in md
     assert md.count("\n| hydrostatic |") >= 4
+    # a knob varied one at a time gets its price against the run at the defaults
+    assert re.search(r"^- What DFSPH's 16-bit pair rows cost .*: DFSPH tank p-profile error [0-9.e-]+ with 16-bit rows "
+                     r"against [0-9.e-]+ with float64 rows \(mean density error", md, re.M), md
     png = (tmp_path / "accuracy.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 

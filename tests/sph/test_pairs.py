@@ -7,7 +7,7 @@ import pytest
 
 from fountain_sim.sph import Scene, Simulation
 from fountain_sim.sph.kernels import CUBIC, WENDLAND, kernel_grad_factor, kernel_gradients
-from fountain_sim.sph.pairs import FIXED_MAX, gradient_bound
+from fountain_sim.sph.pairs import FIXED_MAX, PairCache, gradient_bound
 from fountain_sim.sph.solvers.dfsph import dfsph_correct
 
 
@@ -48,6 +48,38 @@ def test_cache_holds_volume_times_kernel_gradient_per_stored_pair(tank):
             assert c.wall_up_min[i] == pytest.approx((-(d @ g)).min(), rel=1e-6)
     volume = a["mass"][:n].max() / rho0
     assert c.unit * FIXED_MAX == pytest.approx(volume * gradient_bound(sim.support, sim.kernel), rel=1e-12)
+
+
+@pytest.mark.parametrize("entries, dtype, rtol", [("float32", np.float32, 1e-6), ("float64", np.float64, 1e-12)])
+def test_float_rows_hold_the_gradients_themselves(tank, entries, dtype, rtol):
+    """``dfsph.pair_rows`` float32 / float64: unit 1, each entry V_j grad W_ij to that type's precision (the
+    wall rows float64 too with float64), and the 16-bit rows within half a unit of them."""
+    sim, nl, n = tank, tank.neighbours, tank.pool.n
+    fixed = tank.solver.pairs
+    exact = PairCache()
+    exact.update(sim, entries)
+    assert exact.unit == 1.0 and exact.fluid.dtype == dtype
+    assert exact.wall.dtype == (np.float64 if entries == "float64" else np.float32)
+    a, rho0 = sim.pool.arrays, sim.values["fluid.rest_density"]
+    for i in range(0, n, max(1, n // 40)):
+        j = nl.nbr[i, :nl.count[i]]
+        want = (a["mass"][j] / rho0)[:, None] * kernel_gradients(a["position"][i] - a["position"][j], sim.support,
+                                                                    sim.kernel)
+        got = exact.gradients(i, nl.count[i])
+        np.testing.assert_allclose(got, want, rtol=rtol, atol=rtol * np.abs(want).max())
+        assert np.abs(fixed.gradients(i, nl.count[i]) - got).max() <= 0.5 * fixed.unit * (1 + 1e-6)
+
+
+def test_pair_rows_change_between_steps():
+    """A live ``sim.set`` of ``dfsph.pair_rows`` takes effect at the next step (new rows of the new type)."""
+    sim = Simulation(Scene.load("hydrostatic_tank").with_solver("dfsph", {"fluid.spacing": 0.06}))
+    sim.step()
+    assert sim.solver.pairs.fluid.dtype == np.int16
+    for entries, dtype in (("float64", np.float64), ("float32", np.float32), ("fixed16", np.int16)):
+        sim.set("dfsph.pair_rows", entries)
+        sim.step()
+        assert sim.solver.pairs.fluid.dtype == dtype and sim.solver.pairs.entries == entries
+    assert np.isfinite(sim.pool.arrays["position"][:sim.pool.n]).all()
 
 
 @pytest.mark.parametrize("kind, q_peak", [(CUBIC, 1.0 / 3.0), (WENDLAND, 0.25)])

@@ -82,7 +82,7 @@ from numba import njit, prange
 
 from ...settings import Setting
 from ..kernels import FASTMATH
-from ..pairs import PairCache
+from ..pairs import ENTRY_TYPES, PairCache
 from .base import PressureSolver
 
 #: particles with fewer fluid + wall neighbours get no divergence correction (SPlisHSPlasH, 3D)
@@ -499,6 +499,12 @@ class DFSPH(PressureSolver):
                 "least iterations of the divergence solve (SPlisHSPlasH's is 1: faster, but here the pressure of "
                 "fine tanks at rest drifts from hydrostatic; docs/speed.md, eighth session)",
                 minimum=0, maximum=10000),
+        Setting("dfsph.pair_rows", "str", "fixed16",
+                "how the per-pair kernel gradients V_j grad W_ij that both solves read are stored: fixed16 "
+                "(16-bit fixed point, 8 bytes a pair with the neighbour, each entry within 1.5e-5 of the largest "
+                "one: fastest where the rows outgrow the caches; docs/speed.md, ninth session), float32, or "
+                "float64 (exact, the wall rows too: the reference the accuracy sweep prices the others "
+                "against)", choices=tuple(ENTRY_TYPES)),
         Setting("dfsph.divergence_solve", "bool", True, "run the divergence-free solve (Bender & Koschier 2017)"),
         Setting("dfsph.warm_start", "bool", True, "start the divergence solve from the previous step's stiffness"),
         Setting("dfsph.warm_start_density", "bool", True,
@@ -594,7 +600,7 @@ class DFSPH(PressureSolver):
             sim.emit(dt)
             return dt
         with sim.timed("pairs"):
-            self.pairs.update(sim)
+            self.pairs.update(sim, v["dfsph.pair_rows"])
             c = self.pairs
             dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, self.factor)
             if v["dfsph.sweep"] == "gauss_seidel":
