@@ -25,17 +25,17 @@ docs/speed.md, ninth session):
                      to wall particle b (the wall extrapolation of Adami et al. 2012, eq. 27)
 
 Rounding to nearest is odd (round(-x) = -round(x)), so the two entries of a pair of equal volumes
-stay exact opposites and the sweeps keep conserving momentum pair by pair.
-
-The fixed point is an accuracy knob (``dfsph.pair_rows``, ``ENTRY_TYPES``): ``float32`` or ``float64``
-rows hold V_j grad W_ij itself (unit 1, no rounding; ``float64`` makes the wall rows float64 too), so
-the accuracy sweep can price what the 16-bit entries cost against exact ones. Per particle the sums the
+stay exact opposites and the sweeps keep conserving momentum pair by pair. Per particle the sums the
 solvers need without walking the rows again:
 
     fluid_sum_i = sum_j V_j grad W_ij,  fluid_sq_i = sum_j |V_j grad W_ij|^2,  wall_sum_i = sum_b wall_ib,
     wall_up_sum_i = sum_b wall_up_ib wall_ib,  wall_up_min_i = min_b wall_up_ib (``NO_WALL`` without walls).
 
 The sums are of the unrounded float64 values.
+
+The fixed point is an accuracy knob (``dfsph.pair_rows``, ``ENTRY_TYPES``): ``float32`` or ``float64``
+rows hold V_j grad W_ij itself (unit 1, no rounding; ``float64`` makes the wall rows float64 too), so
+the accuracy sweep can price what the 16-bit entries cost against exact ones.
 
 The fill is compiled with ``kernels.FASTMATH`` (reassociation only: vectorised sums).
 """
@@ -217,10 +217,8 @@ class PairCache:
         shape = (max(nl.nbr.shape[0], self.shape[0]), max(nl.fullest, self.shape[1]),
                  max(nl.fullest_wall, self.shape[2]))
         narrow = self.farthest <= NARROW_REACH
-        if entries != self.entries:  # another entry type (a live change): new rows
+        if shape != self.shape or entries != self.entries:  # wider rows, or another entry type (a live change)
             self.entries = entries
-            self._alloc(*shape, np.int16 if narrow else np.int32)
-        elif shape != self.shape:
             self._alloc(*shape, np.int16 if narrow else np.int32)
         elif narrow != (self.index.dtype == np.int16):
             self.index = np.zeros(self.index.shape, dtype=np.int16 if narrow else np.int32)
