@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from fountain_sim.bench.readme import rewrite_section
+from fountain_sim.sph.pairs import DEFAULT_ENTRIES, ENTRY_TYPES
 from fountain_sim.validation import DAM_A, KNOBS, G, RunConfig, convergence_order, martin_moyce, run
 
 #: the error each case is plotted and ranked by
@@ -32,7 +33,7 @@ PRIMARY = {"hydrostatic": "density_error_mean", "hydrostatic_profile": "pressure
            "dam_break": "front_rms_error", "jet": "apex_error", "fountain": "apex_error"}
 REPO = Path(__file__).resolve().parents[2]
 #: DFSPH's pair-row entries other than its default 16-bit fixed point (``dfsph.pair_rows``)
-PAIR_ROWS = ("float32", "float64")
+PAIR_ROWS = tuple(entries for entries in ENTRY_TYPES if entries != DEFAULT_ENTRIES)
 
 
 def sweep(quick: bool) -> list[tuple[str, RunConfig]]:

@@ -56,6 +56,8 @@ FIXED_MAX = 32767
 #: the entry types of the fluid rows (``dfsph.pair_rows``): 16-bit fixed point (the default), or the value
 #: itself in float32 or float64
 ENTRY_TYPES = {"fixed16": np.int16, "float32": np.float32, "float64": np.float64}
+#: the entry type the rows have unless asked otherwise (``dfsph.pair_rows``' default)
+DEFAULT_ENTRIES = "fixed16"
 #: the largest offset j - i the narrow index holds
 NARROW_REACH = 32767
 #: blocks of particles whose farthest offsets are found apart, then in block order
@@ -177,7 +179,7 @@ class PairCache:
         #: the largest |j - i| of the last fill
         self.farthest = 0
         #: the fluid rows' entry type, a key of ENTRY_TYPES
-        self.entries = "fixed16"
+        self.entries = DEFAULT_ENTRIES
         self._bound = (None, 0.0)
         self._alloc(0, 0, 0, np.int16)
 
@@ -198,7 +200,7 @@ class PairCache:
         """The first ``count`` entries of particle i's fluid row as V_j grad W_ij [1/m], (count, 3)."""
         return self.fluid[i, :, :count].T.astype(np.float64) * self.unit
 
-    def update(self, sim, entries: str = "fixed16") -> None:
+    def update(self, sim, entries: str = DEFAULT_ENTRIES) -> None:
         """Fill the rows of the ``sim.pool.n`` alive particles from ``sim.neighbours`` (after
         ``sim.compute_density()``); V = m / rho0 with the current ``fluid.rest_density``; ``entries``
         (a key of ENTRY_TYPES) the fluid rows' type. The rows widen (never narrow) to the fullest row
@@ -206,7 +208,7 @@ class PairCache:
         (filled again) and narrows back when it fits."""
         nl, a, b, n = sim.neighbours, sim.pool.arrays, sim.walls, sim.pool.n
         rho0 = sim.values["fluid.rest_density"]
-        if entries == "fixed16":
+        if np.issubdtype(ENTRY_TYPES[entries], np.integer):  # fixed point: one unit for this step
             key = (sim.support, sim.kernel)
             if self._bound[0] != key:
                 self._bound = (key, gradient_bound(*key))

@@ -82,7 +82,7 @@ from numba import njit, prange
 
 from ...settings import Setting
 from ..kernels import FASTMATH
-from ..pairs import ENTRY_TYPES, PairCache
+from ..pairs import DEFAULT_ENTRIES, ENTRY_TYPES, PairCache
 from .base import PressureSolver
 
 #: particles with fewer fluid + wall neighbours get no divergence correction (SPlisHSPlasH, 3D)
@@ -499,7 +499,7 @@ class DFSPH(PressureSolver):
                 "least iterations of the divergence solve (SPlisHSPlasH's is 1: faster, but here the pressure of "
                 "fine tanks at rest drifts from hydrostatic; docs/speed.md, eighth session)",
                 minimum=0, maximum=10000),
-        Setting("dfsph.pair_rows", "str", "fixed16",
+        Setting("dfsph.pair_rows", "str", DEFAULT_ENTRIES,
                 "how the per-pair kernel gradients V_j grad W_ij that both solves read are stored: fixed16 "
                 "(16-bit fixed point, 8 bytes a pair with the neighbour, each entry within 1.5e-5 of the largest "
                 "one: fastest where the rows outgrow the caches; docs/speed.md, ninth session), float32, or "
