@@ -192,7 +192,7 @@ def main(argv: list[str]) -> int:
     if args.readme:
         cmd = ("fountain_bench scaling " + " ".join(argv)).strip()
         lines = [f"**Growth and memory** (`{cmd}`; {args.solver}, {threads_text(args.threads)}, "
-                 f"{len(rows[0]['rounds_ms'])} round{'s' if len(rows[0]['rounds_ms']) > 1 else ''}; "
+                 f"{args.rounds} round{'s' if args.rounds > 1 else ''}; "
                  f"{load_line(' at the end')}):", "",
                  "| fluid particles | boundary particles | ms/step (median over rounds) | each round's median ms | "
                  "fastest step ms | µs/particle-step | peak RSS MiB |", "|---|---|---|---|---|---|---|"]
