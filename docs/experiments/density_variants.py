@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 import fountain_sim.sph.density as real
+from states import fountain, peer_at
 
 SOURCE = Path(real.__file__).read_text()
 
@@ -128,22 +129,6 @@ def variant(name: str, where: Path):
     return module
 
 
-def state(case: str, at: float):
-    from fountain_sim.bench import peers
-    from fountain_sim.bench.realtime import EMITTER_LIFETIME_S, fountain_with
-    from fountain_sim.sph import Scene, Simulation
-
-    if case == "peer":
-        sim = Simulation(peers.case_scene("dfsph"))
-        while sim.time < at:
-            sim.step()
-    else:  # the DFSPH fountain with closing speeds after one lifetime
-        sim = Simulation(Scene.load(str(fountain_with(1500, "dfsph", None, "closing")[0])))
-        sim.advance(EMITTER_LIFETIME_S)
-    sim.update_neighbours()
-    return sim
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", choices=("peer", "fountain"), default="peer")
@@ -152,7 +137,8 @@ def main() -> None:
     ap.add_argument("--variants", nargs="*", default=list(PATCHES))
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
-    sim = state(args.case, args.at)
+    sim = peer_at(args.at) if args.case == "peer" else fountain()
+    sim.update_neighbours()
     nl, a, n, g, w = sim.neighbours, sim.pool.arrays, sim.pool.n, sim.grid, sim.walls
     workers = numba.get_num_threads()
     layers = int(g.dims[2]) if workers == 1 else g.reach

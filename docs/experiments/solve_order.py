@@ -28,12 +28,9 @@ def main() -> None:
     numba.set_num_threads(args.threads)
 
     import fountain_sim.sph.solvers.dfsph as D
-    from fountain_sim.bench import peers
-    from fountain_sim.sph import Simulation
+    from states import peer_at
 
-    sim = Simulation(peers.case_scene("dfsph"))
-    while sim.time < args.at:
-        sim.step()
+    sim = peer_at(args.at)
     sim.update_neighbours()
     sim.compute_density()
     s = sim.solver

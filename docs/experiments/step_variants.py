@@ -30,23 +30,7 @@ import time
 
 import numba
 import numpy as np
-
-
-def fountain():
-    from fountain_sim.bench.realtime import EMITTER_LIFETIME_S, fountain_with
-    from fountain_sim.sph import Scene, Simulation
-
-    sim = Simulation(Scene.load(str(fountain_with(1500, "dfsph", None, "closing")[0])))
-    sim.advance(EMITTER_LIFETIME_S)
-    return sim
-
-
-def peer(overrides: dict | None = None):
-    from fountain_sim.bench import peers
-    from fountain_sim.sph import Simulation
-
-    scene = peers.case_scene("dfsph")
-    return Simulation(scene.with_overrides(overrides) if overrides else scene)
+from states import fountain, peer
 
 
 def reach(args) -> None:

@@ -1,0 +1,30 @@
+"""The states the experiments start from (imported by the scripts beside it)."""
+from __future__ import annotations
+
+
+def peer(overrides: dict | None = None):
+    """The peer dam break with ``fountain_bench peers``' DFSPH settings (and ``overrides``), at its start."""
+    from fountain_sim.bench import peers
+    from fountain_sim.sph import Simulation
+
+    scene = peers.case_scene("dfsph")
+    return Simulation(scene.with_overrides(overrides) if overrides else scene)
+
+
+def peer_at(seconds: float):
+    """The peer dam break after ``seconds`` of simulated time."""
+    sim = peer()
+    while sim.time < seconds:
+        sim.step()
+    return sim
+
+
+def fountain():
+    """The DFSPH fountain with closing speeds (``fountain_bench realtime``'s 1,500-particle count) after
+    one emitter lifetime, when the spray has reached its steady number."""
+    from fountain_sim.bench.realtime import EMITTER_LIFETIME_S, fountain_with
+    from fountain_sim.sph import Scene, Simulation
+
+    sim = Simulation(Scene.load(str(fountain_with(1500, "dfsph", None, "closing")[0])))
+    sim.advance(EMITTER_LIFETIME_S)
+    return sim
