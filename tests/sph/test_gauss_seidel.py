@@ -8,8 +8,8 @@ import pytest
 
 from fountain_sim.bench.peers import case_scene
 from fountain_sim.sph import Simulation
-from fountain_sim.sph.solvers.dfsph import (RESIDUAL_BLOCKS, dfsph_errors, dfsph_factors, dfsph_sweep,
-                                            sweep_plan)
+from fountain_sim.sph.solvers.dfsph import (RESIDUAL_BLOCKS, _gauss_seidel, _jacobi, dfsph_errors, dfsph_factors,
+                                            dfsph_sweep, sweep_plan)
 
 
 def _prepared(seconds: float = 0.25, n_side: int = 16):
@@ -56,9 +56,10 @@ def test_the_sweep_plan_covers_every_particle_once_and_neighbours_lie_in_adjacen
 def _sweep(sim, plan, vel, ksum, divergence: bool, dt: float = 2e-3):
     c, nl, a, n = sim.solver.pairs, sim.neighbours, sim.pool.arrays, sim.pool.n
     scale, lift = (1.0, 0.0) if divergence else (1.0 / dt, dt * dt)
-    dfsph_sweep(*plan, numba.get_num_threads(), c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall,
-                c.wall_up, c.wall_sum, c.wall_up_sum, c.wall_up_min, a["density"], sim.values["fluid.rest_density"],
-                dt, divergence, sim.solver.factor, 1.0, a["mass"], 1.0 / a["mass"], scale, lift, vel, ksum)
+    return dfsph_sweep(*plan, numba.get_num_threads(), c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall,
+                       c.wall_up, c.wall_sum, c.wall_up_sum, c.wall_up_min, a["density"],
+                       sim.values["fluid.rest_density"], dt, divergence, sim.solver.factor, 1.0, a["mass"],
+                       1.0 / a["mass"], scale, lift, vel, ksum, np.empty(max(plan[3], 1))) / n
 
 
 def _residual(sim, vel, ksum, divergence: bool, dt: float = 2e-3) -> float:
@@ -83,14 +84,15 @@ def test_a_sweep_gives_the_same_bits_on_one_and_two_threads():
         for threads in (1, 2, 1, 2):
             numba.set_num_threads(threads)
             vel, ksum = base.copy(), np.zeros(n)
-            for _ in range(2):
-                _sweep(sim, plan, vel, ksum, divergence=False)
-            results.append((vel, ksum))
+            residuals = [_sweep(sim, plan, vel, ksum, divergence=False) for _ in range(2)]
+            results.append((vel, ksum, residuals))
     finally:
         numba.set_num_threads(before)
     assert np.abs(results[0][0] - base).max() > 0 and results[0][1].max() > 0
-    for vel, ksum in results[1:]:
+    assert 0.0 < results[0][2][1] < results[0][2][0]
+    for vel, ksum, residuals in results[1:]:
         assert np.array_equal(vel, results[0][0]) and np.array_equal(ksum, results[0][1])
+        assert residuals == results[0][2]  # the residual too: summed per slab, then in slab order
 
 
 def test_divergence_sweeps_only_take_kinetic_energy_out_and_shrink_the_residual():
@@ -137,3 +139,41 @@ def test_fluid_pairs_keep_momentum_through_a_sweep():
     assert ksum.max() > 0
     scale = float((mass[:, None] * np.abs(vel - a["velocity"][:n])).sum())
     assert np.abs(after - before).max() <= 1e-9 * scale, (before, after)
+
+
+def _solve_args(sim, dt: float = 2e-3):
+    """``_jacobi``'s arguments for a cold constant-density solve of the prepared state, up to the tolerance."""
+    c, nl, a, n = sim.solver.pairs, sim.neighbours, sim.pool.arrays, sim.pool.n
+    return (n, c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
+            c.wall_up_min, a["density"], sim.values["fluid.rest_density"], dt, dt, False, sim.solver.factor)
+
+
+@pytest.mark.parametrize("sweep", ["jacobi", "gauss_seidel"])
+def test_a_solve_stops_on_the_error_its_last_iteration_started_from(sweep):
+    """An iteration whose starting error was already within tolerance is the last: no error pass after
+    it (one a step, 0.6-0.9 ms of the peer case's 25 ms at 2 threads). Jacobi stops on the error pass
+    before its last correction; Gauss-Seidel on the residual its last sweep met. With a least count of
+    one and a tolerance above the first iteration's error, both stop after one iteration and report
+    that error: the one a separate error pass of the starting state gives (Jacobi), or the first sweep
+    itself returns (Gauss-Seidel)."""
+    sim = _prepared(0.3)
+    n, a = sim.pool.n, sim.pool.arrays
+    dt = 2e-3
+    args = _solve_args(sim, dt)
+    vel0 = a["velocity"][:n].copy()
+    if sweep == "jacobi":
+        first = _residual(sim, vel0, np.zeros(n), False, dt)
+    else:
+        plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+        first = _sweep(sim, plan, vel0.copy(), np.zeros(n), divergence=False, dt=dt)
+    assert first > 0.0
+    vel, ksum, k = vel0.copy(), np.zeros(n), np.zeros(n)
+    rest = (np.zeros(n), 0.0, 1.5 * first, 1, 100, vel, ksum, k)  # no warm start; tolerance above `first`
+    if sweep == "jacobi":
+        iterations, error = _jacobi(*args, *rest)
+    else:
+        iterations, error = _gauss_seidel(*plan, numba.get_num_threads(), *args, a["mass"], 1.0 / a["mass"][:n],
+                                          *rest)
+    assert iterations == 1
+    assert error == pytest.approx(first, rel=1e-12)
+    assert ksum.max() > 0.0 and np.abs(vel - vel0).max() > 0.0  # the one iteration was applied

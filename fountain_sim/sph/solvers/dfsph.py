@@ -44,7 +44,11 @@ pressure (Ihmsen et al. 2014); a relaxation below 1 keeps the Jacobi sweep from 
 mean compression, 0.0488 -> 0.0481 %, the tank's profile as before; 0.65 4.9 iterations, but 0.7 blew
 the dam break up, so 0.6 keeps a margin; docs/speed.md, tenth session).
 The stopping error is that problem's residual: |e_i| where particle i has pressure, max(e_i, 0) where
-it has none.
+it has none. An iteration that starts within tolerance (once the least count is reached) is the last,
+with no error pass after it to confirm: Jacobi knows the error from the pass its correction needs,
+a Gauss-Seidel sweep sums the errors it meets. SPlisHSPlasH, as this solver did before, ends every
+solve with an error pass; this saves one pass a solve where the solves stop at their least
+iterations, at the same compression on the peer dam break (docs/speed.md, seventeenth session).
 
 Gauss-Seidel (``dfsph_sweep``): particle by particle, the error from the velocities as they are, the
 same projected k_i = max(ksum_i + e_i / D_i, 0) unrelaxed, and its change applied at once to v_i and,
@@ -306,7 +310,8 @@ def _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wal
     """Particle i's Gauss-Seidel update: its error e_i from the velocities as they are now, its new
     total k_i = max(ksum_i + e_i / D_i, 0), and the change applied at once to v_i and to its
     neighbours' v_j (the terms of ``dfsph_correct``'s sum that hold k_i). e_i / D_i cancels i's own
-    error exactly (D_i is the error operator's diagonal), so each update is a projection."""
+    error exactly (D_i is the error operator's diagonal), so each update is a projection. Returns the
+    error's part of the residual (as ``dfsph_errors`` counts it) before the update."""
     vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
     fluid_rate = 0.0
     sx = 0.0
@@ -325,14 +330,18 @@ def _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wal
     old = ksum[i]
     if divergence:
         if nbr_count[i] + wnbr_count[i] < MIN_DIVERGENCE_NEIGHBOURS:
+            e = 0.0
             new = 0.0
         else:
-            new = max(old + rate * factor[i], 0.0)
+            e = rate
+            new = max(old + e * factor[i], 0.0)
     else:
-        new = max(old + (weight * (density[i] / rho0 - 1.0) + dt * rate) * factor[i], 0.0)
+        e = weight * (density[i] / rho0 - 1.0) + dt * rate
+        new = max(old + e * factor[i], 0.0)
+    part = abs(e) if old > 0.0 else max(e, 0.0)
     dk = new - old
     if dk == 0.0:
-        return
+        return part
     c = scale * dk * unit
     ax = c * sx
     ay = c * sy
@@ -352,23 +361,33 @@ def _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wal
     vel[i, 0] -= ax
     vel[i, 1] -= ay
     vel[i, 2] -= az
+    return part
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def dfsph_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up,
                 wall_sum, wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass, scale,
-                lift, vel, ksum):
+                lift, vel, ksum, partial):
     """One projected Gauss-Seidel sweep over ``sweep_plan``'s slabs: three phases, each of the
     ``workers`` threads taking every workers-th slab of a phase, a slab's particles in sorted order.
-    Slabs of a phase share no particle's neighbourhood, so the result is the one-thread result."""
+    Slabs of a phase share no particle's neighbourhood, so the result is the one-thread result.
+    Returns the residual the sweep met (each particle's error just before its update, as
+    ``dfsph_errors`` sums it), summed per slab into ``partial`` (``slabs`` values) and then in slab
+    order: the same sum at any thread count."""
     for phase in range(3):
         for w in prange(workers):
             for s in range(phase + 3 * w, slabs, 3 * workers):
+                part = 0.0
                 for r in range(first[s], first[s + 1]):
                     for i in range(starts[r], ends[r]):
-                        _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum,
-                                   wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass,
-                                   inv_mass, scale, lift, vel, ksum)
+                        part += _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum,
+                                           wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight,
+                                           mass, inv_mass, scale, lift, vel, ksum)
+                partial[s] = part
+    total = 0.0
+    for s in range(slabs):
+        total += partial[s]
+    return total
 
 
 @njit(cache=True, parallel=True)
@@ -421,10 +440,12 @@ def _start_solve(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wal
 def _jacobi(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, density, rho0, dt,
             dt_last, divergence, factor, warm, warm_fraction, tolerance, min_iterations, max_iterations, vel, ksum, k):
     """Jacobi iterations on ``vel`` until the mean error (x dt for divergence) <= tolerance, at least
-    ``min_iterations`` and at most ``max_iterations``; returns (iterations, mean error) and leaves the
-    accumulated k in ``ksum``. One compiled loop: no interpreter work between sweeps. ``warm_fraction``
-    > 0 first applies that fraction of ``warm`` (SPlisHSPlasH's warmstartPressureSolve, on every
-    particle: see the module docstring).
+    ``min_iterations`` and at most ``max_iterations``: the solve stops before a correction when its error
+    pass finds the error within tolerance, or after the correction that pass led to (the last
+    iteration started within tolerance; no pass to confirm). Returns (iterations, mean error of the
+    last error pass) and leaves the accumulated k in ``ksum``. One compiled loop: no interpreter work
+    between sweeps. ``warm_fraction`` > 0 first applies that fraction of ``warm`` (SPlisHSPlasH's
+    warmstartPressureSolve, on every particle: see the module docstring).
 
     The constant-density solve counts the compression already there with weight min(1, 2 dt / dt_last):
     the velocity it takes is about compression x h / dt, so a step much shorter than the last one
@@ -447,6 +468,8 @@ def _jacobi(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_
         dfsph_correct(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, ksum, k,
                       scale, lift, vel)
         iterations += 1
+        if error <= tolerance and iterations >= min_iterations:
+            break  # this iteration started within tolerance: the solve is done without an error pass to tell
     return iterations, error
 
 
@@ -455,22 +478,28 @@ def _gauss_seidel(starts, ends, first, slabs, workers, n, offset, cnt, wcnt, flu
                   wall_up_sum, wall_up_min, density, rho0, dt, dt_last, divergence, factor, mass, inv_mass, warm,
                   warm_fraction, tolerance, min_iterations, max_iterations, vel, ksum, k):
     """``_jacobi``'s solve with Gauss-Seidel sweeps (``dfsph_sweep``) for its iterations: the same
-    warm start, the same residual (an error pass, ``dfsph_errors``, from the second sweep it may stop
-    at on), the same tolerance and weight. Returns (sweeps, mean error)."""
+    warm start, tolerance and weight. Once it has swept its least count, it stops when the last sweep
+    met its particles within tolerance (the residual the sweep sums), else when an error pass
+    (``dfsph_errors``) finds the state within it. Returns (sweeps, mean error: of that pass, or the
+    last sweep's)."""
     scale, lift, per_step, weight = _start_solve(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_sum,
                                                  wall_up_min, dt, dt_last, divergence, warm, warm_fraction, vel, ksum, k)
     partial = np.empty(RESIDUAL_BLOCKS)
-    iterations, error = 0, 0.0
+    swept = np.empty(max(slabs, 1))
+    iterations, error, swept_error = 0, 0.0, np.inf
     while True:
         if iterations >= min_iterations or iterations >= max_iterations:
+            if swept_error <= tolerance and iterations >= min_iterations:
+                error = swept_error  # the last sweep met its particles within tolerance: done
+                break
             total = dfsph_errors(vel, density, n, offset, cnt, wcnt, fluid, unit, wall_sum, rho0, dt, divergence,
                                  factor, ksum, weight, k, partial)
             error = total / n * per_step
             if (error <= tolerance and iterations >= min_iterations) or iterations >= max_iterations:
                 break
-        dfsph_sweep(starts, ends, first, slabs, workers, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum,
-                    wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass, scale, lift,
-                    vel, ksum)
+        swept_error = dfsph_sweep(starts, ends, first, slabs, workers, offset, cnt, wcnt, fluid, unit, wall, wall_up,
+                                  wall_sum, wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass,
+                                  inv_mass, scale, lift, vel, ksum, swept) / n * per_step
         iterations += 1
     return iterations, error
 
@@ -481,10 +510,12 @@ class DFSPH(PressureSolver):
     name = "dfsph"
     SETTINGS = (
         Setting("dfsph.density_tolerance", "float", 0.001,
-                "stop the constant-density solve when the mean predicted compression is below this "
-                "(fraction of rho0: 0.001 = 0.1 %)", minimum=1e-7, maximum=0.5),
+                "stop the constant-density solve when the mean predicted compression is below this, "
+                "or after an iteration that started below it (fraction of rho0: 0.001 = 0.1 %)",
+                minimum=1e-7, maximum=0.5),
         Setting("dfsph.divergence_tolerance", "float", 0.01,
-                "stop the divergence solve when mean(D rho/Dt / rho0) * dt is below this", minimum=1e-7, maximum=1.0),
+                "stop the divergence solve when mean(D rho/Dt / rho0) * dt is below this, or after an iteration "
+                "that started below it", minimum=1e-7, maximum=1.0),
         Setting("dfsph.sweep", "str", "jacobi",
                 "how an iteration of the constant-density solve updates the particles: jacobi (all from the "
                 "same velocities, relaxed: SPlisHSPlasH's; cheaper where the solve stops at its least "
