@@ -40,6 +40,25 @@ def _gather_1d(src, order, n, dst):
         dst[k] = src[order[k]]
 
 
+@njit(cache=True, parallel=True)
+def _gather_groups(order, n, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst):
+    """dst[k] = src[order[k]] for every field of four groups at once (tuples of arrays of one type: float64
+    rows, float64, int64, int8 values): one parallel launch per reorder instead of one per field (the
+    1,928-particle fountain's reorder 59 -> 40 us a step at 2 threads; docs/speed.md, seventeenth session)."""
+    for k in prange(n):
+        i = order[k]
+        for f in range(len(rows_src)):
+            src, dst = rows_src[f], rows_dst[f]
+            for a in range(src.shape[1]):
+                dst[k, a] = src[i, a]
+        for f in range(len(real_src)):
+            real_dst[f][k] = real_src[f][i]
+        for f in range(len(int_src)):
+            int_dst[f][k] = int_src[f][i]
+        for f in range(len(byte_src)):
+            byte_dst[f][k] = byte_src[f][i]
+
+
 @njit(cache=True)
 def _removal_moves(remove_sorted_desc, n, src, dst):
     """Plan swap-with-last removal; returns (number of moves, new n). Rows src[k] -> dst[k]."""
@@ -59,6 +78,22 @@ def _removal_moves(remove_sorted_desc, n, src, dst):
 def _apply_moves(a, src, dst, moves):
     for k in range(moves):
         a[dst[k]] = a[src[k]]
+
+
+@njit(cache=True)
+def _apply_moves_groups(src, dst, moves, rows, real, ints, bytes_):
+    """``_apply_moves`` on every field of ``_gather_groups``' four groups at once."""
+    for k in range(moves):
+        i, j = src[k], dst[k]
+        for f in range(len(rows)):
+            for a in range(rows[f].shape[1]):
+                rows[f][j, a] = rows[f][i, a]
+        for f in range(len(real)):
+            real[f][j] = real[f][i]
+        for f in range(len(ints)):
+            ints[f][j] = ints[f][i]
+        for f in range(len(bytes_)):
+            bytes_[f][j] = bytes_[f][i]
 
 
 @njit(cache=True)
@@ -102,6 +137,8 @@ class ParticleState:
         self._current = 0
         #: pins per buffer set (one entry per set)
         self._pins = [0, 0, 0]
+        #: (source set, target set) -> ``_gather_plan``
+        self._plans: dict[tuple[int, int], tuple] = {}
         for name, (shape, dtype) in self.BASE_FIELDS.items():
             self.add_field(name, shape, dtype)
         self._move_src = np.zeros(self.capacity, dtype=np.int64)
@@ -115,6 +152,7 @@ class ParticleState:
             self._spec[name] = (tuple(shape), dtype)
             self._ring[name] = [np.zeros((self.capacity,) + tuple(shape), dtype=dtype) for _ in self._pins]
             self.arrays[name] = self._ring[name][self._current]
+            self._plans.clear()
         return self.arrays[name]
 
     def __getattr__(self, name):
@@ -138,6 +176,7 @@ class ParticleState:
                 b[: a.shape[0]] = a
                 ring[k] = b
             self.arrays[name] = ring[self._current]
+        self._plans.clear()
         self.capacity = capacity
         self._move_src = np.zeros(capacity, dtype=np.int64)
         self._move_dst = np.zeros(capacity, dtype=np.int64)
@@ -149,13 +188,31 @@ class ParticleState:
         becomes current; the set left behind keeps the old state (no allocation while one is free)."""
         n = self.n
         target = self._free_set()
-        for name, a in self.arrays.items():
-            dst = self._ring[name][target]
-            if a.ndim == 2:
-                _gather_2d(a, order, n, dst)
-            else:
-                _gather_1d(a, order, n, dst)
+        groups, others = self._gather_plan(self._current, target)
+        _gather_groups(order, n, *groups)
+        for name in others:
+            a, dst = self.arrays[name], self._ring[name][target]
+            (_gather_2d if a.ndim == 2 else _gather_1d)(a, order, n, dst)
         self._switch(target)
+
+    #: the field groups ``_gather_groups`` takes, as (ndim, dtype); the base fields fill each of them
+    GATHER_GROUPS = ((2, np.dtype(np.float64)), (1, np.dtype(np.float64)), (1, np.dtype(np.int64)),
+                     (1, np.dtype(np.int8)))
+
+    def _gather_plan(self, source: int, target: int) -> tuple[tuple, list[str]]:
+        """The (source, target) arrays of each of GATHER_GROUPS from buffer set ``source`` into ``target``, as
+        ``_gather_groups``' arguments, and the names of fields in no group (kept until a field or a set is
+        added, or the pool grows)."""
+        key = (source, target)
+        plan = self._plans.get(key)
+        if plan is None:
+            groups = []
+            for ndim, dtype in self.GATHER_GROUPS:
+                names = [k for k, r in self._ring.items() if r[0].ndim == ndim and r[0].dtype == dtype]
+                groups += [tuple(self._ring[k][source] for k in names), tuple(self._ring[k][target] for k in names)]
+            grouped = {k for k, r in self._ring.items() if (r[0].ndim, r[0].dtype) in self.GATHER_GROUPS}
+            plan = self._plans[key] = (tuple(groups), [k for k in self._ring if k not in grouped])
+        return plan
 
     # ------------------------------------------------------------------ buffer sets (zero-copy snapshots)
     @property
@@ -189,6 +246,7 @@ class ParticleState:
         for ring in self._ring.values():
             ring.append(np.zeros_like(ring[0]))
         self._pins.append(0)
+        self._plans.clear()
         return len(self._pins) - 1
 
     def remove_rows(self, rows_desc: np.ndarray) -> None:
@@ -196,8 +254,10 @@ class ParticleState:
         self.free_ids.extend(self.arrays["id"][rows_desc].tolist())
         moves, n = _removal_moves(rows_desc, self.n, self._move_src, self._move_dst)
         if moves:
-            for a in self.arrays.values():
-                _apply_moves(a, self._move_src, self._move_dst, moves)
+            groups, others = self._gather_plan(self._current, self._current)
+            _apply_moves_groups(self._move_src, self._move_dst, moves, *groups[::2])
+            for name in others:
+                _apply_moves(self.arrays[name], self._move_src, self._move_dst, moves)
         self.n = n
 
     def expired_rows(self, lifetime: float) -> np.ndarray:
