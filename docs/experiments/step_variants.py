@@ -5,6 +5,7 @@
     python docs/experiments/step_variants.py iterations [--threads 2] [--seconds 1.0] [--overrides JSON]
     python docs/experiments/step_variants.py emission [--threads 2]
     python docs/experiments/step_variants.py calls [--threads 2]
+    python docs/experiments/step_variants.py parts [--threads 2]
 
 - ``reach``: the peer dam break (DFSPH, ``fountain_bench peers``' settings) from the start with the grid's
   reach forced (``grid.choose_reach`` picks 1 for it: a mostly empty tank); steps, wall seconds per
@@ -21,6 +22,9 @@
   step, called again at once, and in a tight loop.
 - ``calls``: the Python function calls (numba's dispatchers among them) a step of the fountain makes,
   counted by cProfile over 1,000 steps, and the ten most called.
+- ``parts``: the fountain's step and its stages over 1,500 steps, with what the step does outside the
+  stages (the guard's snapshot and checks, ``choose_dt`` and its closing-speed pass) and two parts of
+  the grid stage (the sort and the pool's reorder), each timed where it is called (seventeenth session).
 """
 from __future__ import annotations
 
@@ -182,9 +186,43 @@ def calls(args) -> None:
         print(f"  {ncalls / 1000:5.1f} a step  {name} ({path.rsplit('/', 1)[-1]}:{line})")
 
 
+def parts(args) -> None:
+    import fountain_sim.sph.guard as guard
+    import fountain_sim.sph.simulation as simulation
+
+    sim = fountain()
+    spent: dict[str, float] = {}
+
+    def timed(key, fn):
+        def call(*a, **k):
+            t0 = time.perf_counter()
+            out = fn(*a, **k)
+            spent[key] = spent.get(key, 0.0) + time.perf_counter() - t0
+            return out
+        return call
+
+    sim.grid.sort = timed("grid: sort", sim.grid.sort)
+    sim.pool.reorder = timed("grid: pool reorder", sim.pool.reorder)
+    sim.guard.problem = timed("outside: guard checks", sim.guard.problem)
+    guard.Snapshot.save = timed("outside: guard snapshot", guard.Snapshot.save)
+    sim.choose_dt = timed("outside: choose_dt", sim.choose_dt)
+    simulation._closing_speed = timed("outside: choose_dt's closing speeds", simulation._closing_speed)
+    steps, stages = 1500, {}
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.step()
+        for k, v in sim.stage_s.items():
+            stages[k] = stages.get(k, 0.0) + v
+    wall = time.perf_counter() - t0
+    print(f"the fountain ({sim.pool.n} particles, {args.threads} threads): {1e3 * wall / steps:.3f} ms a step, "
+          f"its stages {1e3 * sum(stages.values()) / steps:.3f}; us a step:")
+    for k, v in {**stages, **spent}.items():
+        print(f"  {k:38s} {1e6 * v / steps:7.1f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("mode", choices=("reach", "serial", "plain", "iterations", "emission", "calls"))
+    ap.add_argument("mode", choices=("reach", "serial", "plain", "iterations", "emission", "calls", "parts"))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--reach", type=int, default=2)
     ap.add_argument("--seconds", type=float, default=None)
@@ -201,6 +239,8 @@ def main() -> None:
         emission(args)
     elif args.mode == "calls":
         calls(args)
+    elif args.mode == "parts":
+        parts(args)
     else:
         steps_timed(args)
 

@@ -1,0 +1,74 @@
+"""A source patch of the engine against the engine as committed, whole runs alternating (docs/speed.md,
+*Seventeenth session*).
+
+    python docs/experiments/tree_ab.py docs/experiments/patches/fused_warm_starts.patch --rounds 2 -- \
+        peers --solvers dfsph --no-peer --threads 2 --seconds 1.0
+
+Exports the ``fountain_sim`` package as committed (``HEAD``) twice into a temporary directory, applies the patch (``git apply``;
+one that no longer applies stops the script) to the second copy, and runs ``fountain_bench`` with the
+given arguments in each copy in turn, ``--rounds`` times, each copy with its own numba cache (a first
+run of each compiles, and is not counted). Prints each run's lines that hold results.
+
+- ``patches/fused_warm_starts.patch``: DFSPH's two warm starts applied while the pair rows are filled
+  (``pairs._fill``: the divergence one to the velocities at once, the constant-density one as an
+  acceleration the prediction takes off), instead of a correction pass each at the start of the solves.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+#: the lines of a ``fountain_bench`` report that hold results
+KEEP = ("| ours", "| splishsplash", "ours ", "  15", "  30", "particles (", "ratio")
+
+
+def tree(base: Path, name: str, patch: Path | None) -> Path:
+    """The package (and its data) as committed (``HEAD``) under ``base/name``, with ``patch`` applied."""
+    root = base / name
+    root.mkdir()
+    archive = subprocess.run(["git", "archive", "HEAD", "fountain_sim"], cwd=ROOT, check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x"], cwd=root, input=archive, check=True)
+    if patch is not None:
+        subprocess.run(["git", "apply", str(patch.resolve())], cwd=root, check=True)
+    return root
+
+
+def run(root: Path, argv: list[str]) -> str:
+    """``fountain_bench argv`` on the tree at ``root`` (run there: the interpreter's first path entry is
+    the working directory, and it must find that tree's package, not the repository's)."""
+    env = dict(os.environ, PYTHONPATH=f"{root}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    code = "import sys; from fountain_sim.bench import main; sys.exit(main(sys.argv[1:]))"
+    out = subprocess.run([sys.executable, "-c", code, *argv], cwd=root, env=env, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"fountain_bench {' '.join(argv)} failed in {root}:\n{out.stdout}\n{out.stderr}")
+    return out.stdout
+
+
+def main() -> None:
+    own, argv = (sys.argv[1:sys.argv.index("--")], sys.argv[sys.argv.index("--") + 1:]) if "--" in sys.argv \
+        else (sys.argv[1:], [])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], usage="%(prog)s PATCH [--rounds R] -- ARGS")
+    parser.add_argument("patch", type=Path)
+    parser.add_argument("--rounds", type=int, default=2)
+    args = parser.parse_args(own)
+    if not argv:
+        parser.error("give fountain_bench's arguments after --")
+    with tempfile.TemporaryDirectory(prefix="tree_ab_") as tmp:
+        trees = {"as committed": tree(Path(tmp), "base", None), "patched": tree(Path(tmp), "patched", args.patch)}
+        for root in trees.values():  # compile each tree's kernels once
+            run(root, argv)
+        for r in range(args.rounds):
+            for name, root in trees.items():
+                lines = [line for line in run(root, argv).splitlines() if line.startswith(KEEP) or "load average" in line]
+                print(f"round {r + 1}, {name}:")
+                for line in lines:
+                    print("   ", line)
+
+
+if __name__ == "__main__":
+    main()
