@@ -40,23 +40,29 @@ def _gather_1d(src, order, n, dst):
         dst[k] = src[order[k]]
 
 
+@njit(cache=True, inline="always")
+def _copy_row(i, k, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst):
+    """Row i of every source field into row k of its destination, for the four field groups (tuples of
+    arrays of one type: float64 rows, float64, int64, int8 values; ``ParticleState.GATHER_GROUPS``)."""
+    for f in range(len(rows_src)):
+        src, dst = rows_src[f], rows_dst[f]
+        for a in range(src.shape[1]):
+            dst[k, a] = src[i, a]
+    for f in range(len(real_src)):
+        real_dst[f][k] = real_src[f][i]
+    for f in range(len(int_src)):
+        int_dst[f][k] = int_src[f][i]
+    for f in range(len(byte_src)):
+        byte_dst[f][k] = byte_src[f][i]
+
+
 @njit(cache=True, parallel=True)
 def _gather_groups(order, n, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst):
-    """dst[k] = src[order[k]] for every field of four groups at once (tuples of arrays of one type: float64
-    rows, float64, int64, int8 values): one parallel launch per reorder instead of one per field (the
-    1,928-particle fountain's reorder 59 -> 40 us a step at 2 threads; docs/speed.md, seventeenth session)."""
+    """dst[k] = src[order[k]] for every field of the four groups at once (``_copy_row``): one parallel
+    launch per reorder instead of one per field (the 1,928-particle fountain's reorder 56-58 -> 37-38 us
+    a step at 2 threads; docs/speed.md, seventeenth session)."""
     for k in prange(n):
-        i = order[k]
-        for f in range(len(rows_src)):
-            src, dst = rows_src[f], rows_dst[f]
-            for a in range(src.shape[1]):
-                dst[k, a] = src[i, a]
-        for f in range(len(real_src)):
-            real_dst[f][k] = real_src[f][i]
-        for f in range(len(int_src)):
-            int_dst[f][k] = int_src[f][i]
-        for f in range(len(byte_src)):
-            byte_dst[f][k] = byte_src[f][i]
+        _copy_row(order[k], k, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst)
 
 
 @njit(cache=True)
@@ -82,18 +88,10 @@ def _apply_moves(a, src, dst, moves):
 
 @njit(cache=True)
 def _apply_moves_groups(src, dst, moves, rows, real, ints, bytes_):
-    """``_apply_moves`` on every field of ``_gather_groups``' four groups at once."""
+    """``_apply_moves`` on every field of the four groups at once, in order (a move may carry a row an
+    earlier one filled)."""
     for k in range(moves):
-        i, j = src[k], dst[k]
-        for f in range(len(rows)):
-            for a in range(rows[f].shape[1]):
-                rows[f][j, a] = rows[f][i, a]
-        for f in range(len(real)):
-            real[f][j] = real[f][i]
-        for f in range(len(ints)):
-            ints[f][j] = ints[f][i]
-        for f in range(len(bytes_)):
-            bytes_[f][j] = bytes_[f][i]
+        _copy_row(src[k], dst[k], rows, rows, real, real, ints, ints, bytes_, bytes_)
 
 
 @njit(cache=True)
