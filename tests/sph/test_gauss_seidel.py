@@ -142,7 +142,8 @@ def test_fluid_pairs_keep_momentum_through_a_sweep():
 
 
 def _solve_args(sim, dt: float = 2e-3):
-    """``_jacobi``'s arguments for a cold constant-density solve of the prepared state, up to the tolerance."""
+    """``_jacobi``'s leading arguments (those before the warm start) for a constant-density solve of the
+    prepared state, the step ``dt`` also its reference step."""
     c, nl, a, n = sim.solver.pairs, sim.neighbours, sim.pool.arrays, sim.pool.n
     return (n, c.index, nl.count, nl.wall_count, c.fluid, c.unit, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
             c.wall_up_min, a["density"], sim.values["fluid.rest_density"], dt, dt, False, sim.solver.factor)
@@ -151,7 +152,7 @@ def _solve_args(sim, dt: float = 2e-3):
 @pytest.mark.parametrize("sweep", ["jacobi", "gauss_seidel"])
 def test_a_solve_stops_on_the_error_its_last_iteration_started_from(sweep):
     """An iteration whose starting error was already within tolerance is the last: no error pass after
-    it (one a step, 0.6-0.9 ms of the peer case's 25 ms at 2 threads). Jacobi stops on the error pass
+    it (one a solve, 0.6-0.9 ms of the peer case's 25 ms step at 2 threads). Jacobi stops on the error pass
     before its last correction; Gauss-Seidel on the residual its last sweep met. With a least count of
     one and a tolerance above the first iteration's error, both stop after one iteration and report
     that error: the one a separate error pass of the starting state gives (Jacobi), or the first sweep
