@@ -9,22 +9,27 @@ one that no longer applies stops the script) to the second copy, and runs ``foun
 given arguments in each copy in turn, ``--rounds`` times, each copy with its own numba cache (a first
 run of each compiles, and is not counted). Prints each run's lines that hold results.
 
+- ``patches/final_error_pass.patch``: the error pass that confirmed each DFSPH solve's last iteration,
+  put back (the seventeenth session removed it: this patch is that change's "before").
 - ``patches/fused_warm_starts.patch``: DFSPH's two warm starts applied while the pair rows are filled
   (``pairs._fill``: the divergence one to the velocities at once, the constant-density one as an
   acceleration the prediction takes off), instead of a correction pass each at the start of the solves.
+- ``patches/density_tasks.patch``: the density pass's slabs dealt as four tasks a thread in each phase.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-#: the lines of a ``fountain_bench`` report that hold results
-KEEP = ("| ours", "| splishsplash", "ours ", "  15", "  30", "particles (", "ratio")
+#: the lines of a ``fountain_bench`` report that hold results: table rows, the stage lines, ratios, and
+#: ``realtime``'s rows (a count first)
+KEEP = re.compile(r"^(\| (ours|SPlisHSPlasH)|ours |SPlisHSPlasH |(dfsph|wcsph) |\s+\d+[: ])")
 
 
 def tree(base: Path, name: str, patch: Path | None) -> Path:
@@ -64,7 +69,7 @@ def main() -> None:
             run(root, argv)
         for r in range(args.rounds):
             for name, root in trees.items():
-                lines = [line for line in run(root, argv).splitlines() if line.startswith(KEEP) or "load average" in line]
+                lines = [line for line in run(root, argv).splitlines() if KEEP.match(line) or "load average" in line]
                 print(f"round {r + 1}, {name}:")
                 for line in lines:
                     print("   ", line)
