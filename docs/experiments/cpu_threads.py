@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+from tree_ab import split_at_dashes
+
 NAMES = ("fountain_bench", "fountain_sim", "fountain_bridge")
 TICKS = os.sysconf("SC_CLK_TCK")
 
@@ -44,8 +46,7 @@ def threads() -> dict[tuple[str, int, int, str], int]:
 
 
 def main() -> None:
-    own, argv = (sys.argv[1:sys.argv.index("--")], sys.argv[sys.argv.index("--") + 1:]) if "--" in sys.argv \
-        else (sys.argv[1:], [])
+    own, argv = split_at_dashes(sys.argv[1:])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], usage="%(prog)s [--wait S] [--window S] -- ARGS")
     parser.add_argument("--wait", type=float, default=9.0)
     parser.add_argument("--window", type=float, default=4.0)

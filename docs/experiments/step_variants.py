@@ -37,6 +37,16 @@ import numpy as np
 from states import fountain, peer
 
 
+def timed(spent: dict, key: str, fn):
+    """``fn``, adding the seconds each call takes to ``spent[key]``."""
+    def call(*a, **k):
+        t0 = time.perf_counter()
+        out = fn(*a, **k)
+        spent[key] = spent.get(key, 0.0) + time.perf_counter() - t0
+        return out
+    return call
+
+
 def reach(args) -> None:
     import fountain_sim.sph.simulation as simulation
 
@@ -132,18 +142,9 @@ def emission(args) -> None:
         sim.step()
     pool, emitter = sim.pool, sim.emitter
     spent = {"expired_rows": 0.0, "remove_rows": 0.0, "emitter": 0.0, "stage": 0.0}
-
-    def timed(key, fn):
-        def call(*a):
-            t0 = time.perf_counter()
-            out = fn(*a)
-            spent[key] += time.perf_counter() - t0
-            return out
-        return call
-
-    pool.expired_rows = timed("expired_rows", pool.expired_rows)
-    pool.remove_rows = timed("remove_rows", pool.remove_rows)
-    emitter.emit = timed("emitter", emitter.emit)
+    pool.expired_rows = timed(spent, "expired_rows", pool.expired_rows)
+    pool.remove_rows = timed(spent, "remove_rows", pool.remove_rows)
+    emitter.emit = timed(spent, "emitter", emitter.emit)
     steps, placed = 3000, sim.emitted
     for _ in range(steps):
         sim.step()
@@ -192,21 +193,12 @@ def parts(args) -> None:
 
     sim = fountain()
     spent: dict[str, float] = {}
-
-    def timed(key, fn):
-        def call(*a, **k):
-            t0 = time.perf_counter()
-            out = fn(*a, **k)
-            spent[key] = spent.get(key, 0.0) + time.perf_counter() - t0
-            return out
-        return call
-
-    sim.grid.sort = timed("grid: sort", sim.grid.sort)
-    sim.pool.reorder = timed("grid: pool reorder", sim.pool.reorder)
-    sim.guard.problem = timed("outside: guard checks", sim.guard.problem)
-    guard.Snapshot.save = timed("outside: guard snapshot", guard.Snapshot.save)
-    sim.choose_dt = timed("outside: choose_dt", sim.choose_dt)
-    simulation._closing_speed = timed("outside: choose_dt's closing speeds", simulation._closing_speed)
+    sim.grid.sort = timed(spent, "grid: sort", sim.grid.sort)
+    sim.pool.reorder = timed(spent, "grid: pool reorder", sim.pool.reorder)
+    sim.guard.problem = timed(spent, "outside: guard checks", sim.guard.problem)
+    guard.Snapshot.save = timed(spent, "outside: guard snapshot", guard.Snapshot.save)
+    sim.choose_dt = timed(spent, "outside: choose_dt", sim.choose_dt)
+    simulation._closing_speed = timed(spent, "outside: choose_dt's closing speeds", simulation._closing_speed)
     steps, stages = 1500, {}
     t0 = time.perf_counter()
     for _ in range(steps):

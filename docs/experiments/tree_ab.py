@@ -54,9 +54,15 @@ def run(root: Path, argv: list[str]) -> str:
     return out.stdout
 
 
+def split_at_dashes(argv: list[str]) -> tuple[list[str], list[str]]:
+    """(the script's own arguments, ``fountain_bench``'s after ``--``) of a command line without its name."""
+    if "--" not in argv:
+        return argv, []
+    return argv[:argv.index("--")], argv[argv.index("--") + 1:]
+
+
 def main() -> None:
-    own, argv = (sys.argv[1:sys.argv.index("--")], sys.argv[sys.argv.index("--") + 1:]) if "--" in sys.argv \
-        else (sys.argv[1:], [])
+    own, argv = split_at_dashes(sys.argv[1:])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], usage="%(prog)s PATCH [--rounds R] -- ARGS")
     parser.add_argument("patch", type=Path)
     parser.add_argument("--rounds", type=int, default=2)
