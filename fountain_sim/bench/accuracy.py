@@ -16,7 +16,6 @@ import csv
 import datetime as _dt
 import math
 import os
-import platform
 import shutil
 import sys
 import time
@@ -24,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fountain_sim.bench.peers import cpu_text
 from fountain_sim.bench.readme import rewrite_section
 from fountain_sim.sph.pairs import DEFAULT_ENTRIES, ENTRY_TYPES
 from fountain_sim.validation import DAM_A, KNOBS, G, RunConfig, convergence_order, martin_moyce, run
@@ -359,10 +359,8 @@ def _reading(results) -> list[str]:
 
 def markdown(results, command: str, seconds: float) -> str:
     when = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    cores = os.cpu_count()
-    lines = [f"Produced by `{command}` on {when}: {len(results)} runs in {seconds:.0f} s on {cores} CPU cores "
-             f"({platform.processor() or platform.machine()}, a machine shared with other work, so costs carry "
-             "some noise). Cost is wall seconds per simulated second of the stepping alone.", "",
+    lines = [f"Produced by `{command}` on {when}: {len(results)} runs in {seconds:.0f} s on {cpu_text()} "
+             "(a machine shared with other work, so costs carry some noise). Cost is wall seconds per simulated second of the stepping alone.", "",
              "![error against cost per case](docs/images/accuracy.png)", "",
              "**Reading** (how each error is measured, and why the dam-break front does not converge to the "
              "experiment: [docs/accuracy.md](docs/accuracy.md)).", ""]

@@ -20,6 +20,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from fountain_sim.bench.peers import cpu_text
+
 #: square roots per element of the four loop sizes (about 0, 18, 70 and 275 us at 1 thread here)
 REPS = (0, 5, 20, 80)
 
@@ -73,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"fountain_bench loops: {args.elements} elements, {args.calls} loops back to back, fastest of "
           f"{args.rounds} rounds; numba threading layer {numba.threading_layer()}"
           + (f", OMP_WAIT_POLICY={policy}" if numba.threading_layer() == "omp" else "")
-          + f"; load average {load[0]:.2f} (1 min) on {os.cpu_count()} cores")
+          + f"; load average {load[0]:.2f} (1 min) on {cpu_text()}")
     print(f"{'sqrt/element':>12} {'1 thread us':>11} {'2 threads us':>12} {'speed-up':>8} {'overhead us':>11}")
     for reps, times in rows:
         one = times[1]

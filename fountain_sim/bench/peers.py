@@ -25,6 +25,7 @@ import argparse
 import json
 import math
 import os
+import platform
 import re
 import subprocess
 import sys
@@ -294,6 +295,25 @@ def _worker(scene_path: str, result_path: str) -> int:
 
 
 # ------------------------------------------------------------------------------------------ output
+def cpu_text() -> str:
+    """The processor as /proc/cpuinfo names it, with its family and model (a virtual machine's name can be
+    as short as "AMD EPYC"), and the core count: the machines these benches run on differ between
+    sessions, and the same code ran 2.5x slower on one than on another (docs/speed.md, eighteenth
+    session), so every report names its machine."""
+    fields = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+            if not line.strip():
+                break  # the first processor's block is enough
+    except OSError:
+        pass
+    name = fields.get("model name") or platform.processor() or platform.machine()
+    detail = f", family {fields['cpu family']} model {fields['model']}" if "cpu family" in fields else ""
+    return f"{os.cpu_count()} cores of {name}{detail}"
+
+
 def load_line(when: str = "") -> str:
     """The load average (``when``: e.g. " at the end"), and numba's threading layer (ours; SPlisHSPlasH
     runs OpenMP)."""
@@ -303,7 +323,7 @@ def load_line(when: str = "") -> str:
 
     wakeups_are_slow()  # starts the layer if no parallel loop ran yet
     one, five, _ = os.getloadavg()
-    return (f"load average{when} {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cores, "
+    return (f"load average{when} {one:.2f} (1 min), {five:.2f} (5 min) on {cpu_text()}, "
             f"numba threading layer {numba.threading_layer()}")
 
 

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fountain_sim.bench.peers import cpu_text
 from fountain_sim.ros.domain import take_domain_id
 
 TARGET_ENCODE_MS = 2.0
@@ -250,7 +251,7 @@ def main(argv: list[str]) -> int:
     if "ROS_DOMAIN_ID" not in env:
         domain, lock = take_domain_id(range(101, 200))
         env["ROS_DOMAIN_ID"] = str(domain)
-    print(f"fountain_bench pipeline: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}, "
+    print(f"fountain_bench pipeline: {cpu_text()}, load {os.getloadavg()[0]:.2f}, "
           f"ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}", flush=True)
     with tempfile.TemporaryDirectory(prefix="fountain_pipeline_") as tmp:
         folder = Path(tmp)
