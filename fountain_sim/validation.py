@@ -327,6 +327,10 @@ class _Meter:
 def run(case: str, config: RunConfig | None = None) -> Result:
     """Simulate one case with one configuration and measure its errors and cost."""
     config = config or RunConfig(solver="none" if case == "jet" else "wcsph")
+    # one untimed step of a throwaway copy first: it compiles what this configuration's step needs (or
+    # loads it from numba's cache), which the cost must not count. On a fresh checkout the float32 pair
+    # rows' first run measured 34.8 s per simulated s against 1.29 for the 16-bit ones (eighteenth session)
+    Simulation(scene_for(case, config), seed=0).step()
     sim = Simulation(scene_for(case, config), seed=0)
     duration = config.duration if config.duration is not None else default_duration(case)
     return {"hydrostatic": _hydrostatic, "dam_break": _dam_break, "jet": _jet, "fountain": _fountain}[case](
