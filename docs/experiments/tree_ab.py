@@ -15,6 +15,9 @@ run of each compiles, and is not counted). Prints each run's lines that hold res
   (``pairs._fill``: the divergence one to the velocities at once, the constant-density one as an
   acceleration the prediction takes off), instead of a correction pass each at the start of the solves.
 - ``patches/density_tasks.patch``: the density pass's slabs dealt as four tasks a thread in each phase.
+- ``patches/fused_pair_rows.patch``: DFSPH's pair rows filled by the density pass (``PairCache.rows_for``),
+  each fluid pair once for both its entries, instead of by ``pairs._fill`` walking the lists again
+  (eighteenth session; slower on the machine it was measured on).
 """
 from __future__ import annotations
 
