@@ -15,7 +15,6 @@ import argparse
 import csv
 import datetime as _dt
 import math
-import os
 import shutil
 import sys
 import time
@@ -360,7 +359,8 @@ def _reading(results) -> list[str]:
 def markdown(results, command: str, seconds: float) -> str:
     when = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = [f"Produced by `{command}` on {when}: {len(results)} runs in {seconds:.0f} s on {cpu_text()} "
-             "(a machine shared with other work, so costs carry some noise). Cost is wall seconds per simulated second of the stepping alone.", "",
+             "(a machine shared with other work, so costs carry some noise). Cost is wall seconds per "
+             "simulated second of the stepping alone.", "",
              "![error against cost per case](docs/images/accuracy.png)", "",
              "**Reading** (how each error is measured, and why the dam-break front does not converge to the "
              "experiment: [docs/accuracy.md](docs/accuracy.md)).", ""]

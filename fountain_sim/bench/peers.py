@@ -298,8 +298,8 @@ def _worker(scene_path: str, result_path: str) -> int:
 def cpu_text() -> str:
     """The processor as /proc/cpuinfo names it, with its family and model (a virtual machine's name can be
     as short as "AMD EPYC"), and the core count: the machines these benches run on differ between
-    sessions, and the same code ran 2.5x slower on one than on another (docs/speed.md, eighteenth
-    session), so every report names its machine."""
+    sessions, and the same code ran the peer case about half as fast on one as on another
+    (docs/speed.md, eighteenth session), so every report names its machine."""
     fields = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
