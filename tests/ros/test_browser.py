@@ -2,7 +2,7 @@
 server on 127.0.0.1, headless Chromium (Debian's ``chromium``, driven by Playwright; installed by
 ``launch_scripts/install_browser`` if missing) opens the printed URL, and the screenshot must show
 the fountain's points in the 3D view in the colormap's colours; with ``surface:=true`` on the real
-fountain (``fountain_sim`` node), the water surface in its own colour too.
+fountain (``fountain_sim`` node, paused once its jet is up), the water surface in its own colour too.
 
 Requests to anything but 127.0.0.1 are blocked in the page. The screenshots are saved in the test's
 tmp dir, and also as ``docs/images/web_viewer.png`` and ``docs/images/fountain_surface.png`` when
@@ -20,7 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from rosgraph_msgs.msg import Clock
 
+from fountain_sim.ros import CLOCK_TOPIC, SIM_NODE_NAME
 from fountain_sim.ros.bridge_node import COLORMAP, WATER_RGBA
 
 from .conftest import free_port, listening
@@ -95,8 +97,12 @@ def browse(chromium: str, url: str, shot: Path, looks_right, timeout_s: float = 
             deadline = time.monotonic() + timeout_s  # the wasm viewer and the software rasteriser take a while
             while time.monotonic() < deadline:
                 time.sleep(3)
+                taken = time.monotonic()
                 page.screenshot(path=str(shot), timeout=90_000)
-                if looks_right(np.asarray(Image.open(shot).convert("RGB"))):
+                done = looks_right(np.asarray(Image.open(shot).convert("RGB")))
+                print(f"screenshot {timeout_s - (deadline - taken):.0f} s in, taking {time.monotonic() - taken:.1f} s:"
+                      f" {'as wanted' if done else 'not yet'}", flush=True)  # shown when the test fails
+                if done:
                     break
         finally:
             browser.close()
@@ -149,10 +155,20 @@ def test_web_viewer_shows_the_fountain_points(chromium, start_bridge, start_publ
     print("requests blocked (not 127.0.0.1):", sorted(set(blocked)))
 
 
-def test_web_viewer_shows_the_water_surface_of_the_real_fountain(chromium, start_sim, start_bridge, tmp_path):
+def test_web_viewer_shows_the_water_surface_of_the_real_fountain(chromium, start_sim, start_bridge, ros, tmp_path):
+    """The fountain runs until its jet is up and falling (3 s simulated), is paused through its parameter
+    service, and only then shown. Paused, the node sends its cloud once a second and the bridge meshes
+    that: the two cores are left to Chromium's software rasteriser, and the viewer has no backlog to take
+    in (a bridge started with the simulation had sent it 36 s of history to catch up on). Left running
+    on a 2-GHz two-core machine, the engine, the viewer and the rasteriser starved one another: the
+    viewer lagged the data by over 80 s and the simulation crept at 0.04 x real time, so when the test
+    gave up the view showed no surface yet, or only the first second's bare jet."""
     start_sim()
+    clock = ros.collect(Clock, CLOCK_TOPIC)
+    assert ros.spin_until(lambda: clock and clock[-1].clock.sec >= 3, timeout=300), "the simulation never reached 3 s"
+    assert ros.set_param(SIM_NODE_NAME, "paused", "true").successful
     bridge, url, _, _ = served(start_bridge, "-p", "surface:=true", "-p", "surface_rate:=2.0",
-                               "-p", "max_rate:=5.0")  # light enough for the software rasteriser
+                               "-p", "max_rate:=5.0")
     assert bridge.wait_for_log("receiving clouds", timeout=60), bridge.log()
 
     shot = tmp_path / "fountain_surface.png"
