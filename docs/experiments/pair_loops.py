@@ -49,34 +49,25 @@ def rows_ick(vel, n, offset, count, fluid, out):
         out[i] = s
 
 
-@njit(fastmath=FASTMATH)
-def rows_ik4(vel4, n, count, rows4, out):
-    for i in range(n):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        for k in range(count[i]):
-            j = i + rows4[i, k, 3]
-            a0 += rows4[i, k, 0] * (vel4[i, 0] - vel4[j, 0])
-            a1 += rows4[i, k, 1] * (vel4[i, 1] - vel4[j, 1])
-            a2 += rows4[i, k, 2] * (vel4[i, 2] - vel4[j, 2])
-        out[i] = a0 + a1 + a2
-
-
-@njit(fastmath=FASTMATH)
-def rows_ik4_four_lanes(vel4, n, count, rows4, out):
-    for i in range(n):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        a3 = 0.0
-        for k in range(count[i]):
-            j = i + rows4[i, k, 3]
-            a0 += rows4[i, k, 0] * (vel4[i, 0] - vel4[j, 0])
-            a1 += rows4[i, k, 1] * (vel4[i, 1] - vel4[j, 1])
-            a2 += rows4[i, k, 2] * (vel4[i, 2] - vel4[j, 2])
-            a3 += rows4[i, k, 3] * (vel4[i, 3] - vel4[j, 3])  # vel4[:, 3] is 0
-        out[i] = a0 + a1 + a2 + a3
+def _rows_ik4(four_lanes: bool):
+    """The sum over ``[i, k, 4]`` rows (gx, gy, gz, offset) with velocities padded to four (0 in the fourth):
+    three lanes, or all four (the fourth adds offset * 0), so that they may pair up in one vector."""
+    @njit(fastmath=FASTMATH)
+    def rows_ik4(vel4, n, count, rows4, out):
+        for i in range(n):
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
+            for k in range(count[i]):
+                j = i + rows4[i, k, 3]
+                a0 += rows4[i, k, 0] * (vel4[i, 0] - vel4[j, 0])
+                a1 += rows4[i, k, 1] * (vel4[i, 1] - vel4[j, 1])
+                a2 += rows4[i, k, 2] * (vel4[i, 2] - vel4[j, 2])
+                if four_lanes:
+                    a3 += rows4[i, k, 3] * (vel4[i, 3] - vel4[j, 3])
+            out[i] = a0 + a1 + a2 + a3
+    return rows_ik4
 
 
 @njit(fastmath=FASTMATH)
@@ -118,8 +109,8 @@ def error_variants(sim):
           f"{(offset.nbytes + fluid.nbytes) / 1e6:.1f} MB (CSR {(offs.nbytes + g.nbytes + ptr.nbytes) / 1e6:.1f} MB)")
     return int(count.sum()), {
         "[i, c, k] as committed": (rows_ick, (vel, n, offset, count, fluid, out)),
-        "[i, k, 4]": (rows_ik4, (vel4, n, count, rows4, out)),
-        "[i, k, 4], four lanes": (rows_ik4_four_lanes, (vel4, n, count, rows4, out)),
+        "[i, k, 4]": (_rows_ik4(False), (vel4, n, count, rows4, out)),
+        "[i, k, 4], four lanes": (_rows_ik4(True), (vel4, n, count, rows4, out)),
         "CSR [q, 3]": (rows_csr, (vel, n, ptr, offs, g, out)),
     }
 
@@ -228,13 +219,9 @@ def main() -> None:
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
     from fountain_sim.bench.peers import cpu_text
-    from states import peer_at
+    from states import peer_rows_at
 
-    sim = peer_at(args.at)
-    sim.update_neighbours()
-    sim.compute_density()
-    sim.solver._buffers()
-    sim.solver.pairs.update(sim)
+    sim = peer_rows_at(args.at)
     print(f"peer dam break at {sim.time:.3f} s: {sim.pool.n} particles, {args.threads} thread(s) on {cpu_text()}")
     entries, variants = (error_variants if args.what == "errors" else fill_variants)(sim)
     if args.what == "errors":

@@ -28,14 +28,10 @@ def main() -> None:
     numba.set_num_threads(args.threads)
 
     import fountain_sim.sph.solvers.dfsph as D
-    from states import peer_at
+    from states import peer_rows_at
 
-    sim = peer_at(args.at)
-    sim.update_neighbours()
-    sim.compute_density()
+    sim = peer_rows_at(args.at)
     s = sim.solver
-    s._buffers()
-    s.pairs.update(sim)
     c, nl, n, a = s.pairs, sim.neighbours, sim.pool.n, sim.pool.arrays
     D.dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, s.factor)
     rho0, dt, h = sim.values["fluid.rest_density"], 2e-3, sim.support

@@ -19,6 +19,17 @@ def peer_at(seconds: float):
     return sim
 
 
+def peer_rows_at(seconds: float):
+    """The peer dam break after ``seconds``, with the next step's neighbour lists, densities and DFSPH
+    pair rows built as the step builds them (the solves not yet run)."""
+    sim = peer_at(seconds)
+    sim.update_neighbours()
+    sim.compute_density()
+    sim.solver._buffers()
+    sim.solver.pairs.update(sim)
+    return sim
+
+
 def fountain():
     """The DFSPH fountain with closing speeds (``fountain_bench realtime``'s 1,500-particle count) after
     one emitter lifetime, when the spray has reached its steady number."""
