@@ -214,6 +214,12 @@ def reconstruct_surface(positions: np.ndarray, particle_spacing: float,
                        cell, stage)
 
 
+def load_kernels() -> None:
+    """Load the numba kernels from the compile cache (compiling them into it the first time) by meshing
+    a 4 x 4 x 4 lattice: done before the first cloud, not while clouds come."""
+    reconstruct_surface(np.indices((4, 4, 4)).reshape(3, -1).T.astype(np.float32), 1.0)
+
+
 def mesh_field(field: np.ndarray, level: float, active: np.ndarray | None = None, stage: dict | None = None):
     """The iso-surface field = ``level`` of a grid ``field`` that is larger inside, welded into one mesh.
 

@@ -667,8 +667,8 @@ class BridgeNode(params.SettingParameters, Node):
         """Mesh the newest cloud, at most ``surface_rate`` times a second; the only caller of the
         surface's numba kernels. A failure is logged once per kind and the thread goes on."""
         keys = [s.key for s in self._surface.SURFACE_SETTINGS]
-        t0 = time.monotonic()  # load (or compile) the kernels now, not while the first clouds come
-        self._surface.reconstruct_surface(np.indices((4, 4, 4)).reshape(3, -1).T.astype(np.float32), 1.0)
+        t0 = time.monotonic()
+        self._surface.load_kernels()
         self.get_logger().info(f"surface ready (kernels loaded in {time.monotonic() - t0:.1f} s)")
         next_mesh = time.monotonic()
         while not self._stop.is_set():

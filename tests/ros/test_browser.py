@@ -26,7 +26,7 @@ from fountain_sim.ros import CLOCK_TOPIC, SIM_NODE_NAME
 from fountain_sim.ros.bridge_node import COLORMAP, WATER_RGBA
 
 from .conftest import free_port, listening
-from .test_bridge import start_sim  # noqa: F401 (a fixture)
+from .test_bridge import start_sim, wait_for_match  # noqa: F401 (start_sim: a fixture)
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM_FLAGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
@@ -155,7 +155,17 @@ def test_web_viewer_shows_the_fountain_points(chromium, start_bridge, start_publ
     print("requests blocked (not 127.0.0.1):", sorted(set(blocked)))
 
 
-def test_web_viewer_shows_the_water_surface_of_the_real_fountain(chromium, start_sim, start_bridge, ros, tmp_path):
+@pytest.fixture
+def surface_kernels_cached():
+    """The surface's kernels in the compile cache, so that the bridge loads them at once, as on any run
+    after a first: a fresh clone compiled them in the bridge for 22.7 s while clouds came."""
+    from fountain_sim import surface
+
+    surface.load_kernels()
+
+
+def test_web_viewer_shows_the_water_surface_of_the_real_fountain(chromium, surface_kernels_cached, start_sim,
+                                                                  start_bridge, ros, tmp_path):
     """The fountain runs until its jet is up and falling (3 s simulated), is paused through its parameter
     service, and only then shown. Paused, the node sends its cloud once a second and the bridge meshes
     that: the two cores are left to Chromium's software rasteriser, and the viewer has no backlog to take
@@ -167,9 +177,14 @@ def test_web_viewer_shows_the_water_surface_of_the_real_fountain(chromium, start
     clock = ros.collect(Clock, CLOCK_TOPIC)
     assert ros.spin_until(lambda: clock and clock[-1].clock.sec >= 3, timeout=300), "the simulation never reached 3 s"
     assert ros.set_param(SIM_NODE_NAME, "paused", "true").successful
+    assert ros.set_param(SIM_NODE_NAME, "stats_rate", "1.0").successful  # less for the viewer to take in
     bridge, url, _, _ = served(start_bridge, "-p", "surface:=true", "-p", "surface_rate:=2.0",
                                "-p", "max_rate:=5.0")
     assert bridge.wait_for_log("receiving clouds", timeout=60), bridge.log()
+    # The browser opens once the surface is logged. A fresh clone's bridge compiled the surface's kernels
+    # for 22.7 s, and the viewer, opened meanwhile and drawing a frame every few seconds in software, was
+    # still taking in the clouds logged before the first mesh when the test gave up (175 s behind).
+    assert wait_for_match(bridge, r"surface meshes: [1-9]", timeout=180), bridge.log()
 
     shot = tmp_path / "fountain_surface.png"
     water, points = 0, 0
