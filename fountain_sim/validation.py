@@ -330,8 +330,9 @@ def run(case: str, config: RunConfig | None = None) -> Result:
     # one untimed step of a throwaway copy first: it compiles what this configuration's step needs (or
     # loads it from numba's cache), which the cost must not count. On a fresh checkout the float32 pair
     # rows' first run measured 34.8 s per simulated s against 1.29 for the 16-bit ones (eighteenth session)
-    Simulation(scene_for(case, config), seed=0).step()
-    sim = Simulation(scene_for(case, config), seed=0)
+    scene = scene_for(case, config)  # a Simulation only reads its scene (reset() goes back to it)
+    Simulation(scene, seed=0).step()
+    sim = Simulation(scene, seed=0)
     duration = config.duration if config.duration is not None else default_duration(case)
     return {"hydrostatic": _hydrostatic, "dam_break": _dam_break, "jet": _jet, "fountain": _fountain}[case](
         sim, config, duration)
