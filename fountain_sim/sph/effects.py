@@ -88,7 +88,8 @@ def _laplacian_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, nu, acc)
 
 class Viscosity(Effect):
     """The report's viscosity force (its Fig. 6): kinematic viscosity times the SPH Laplacian of
-    velocity. Fluid-fluid only (walls are free-slip)."""
+    velocity. Fluid-fluid only (walls are free-slip). WCSPH adds this term in its own pressure pass
+    (``PressureSolver.absorbs``: one walk of the lists for both), so there ``accelerate`` is not called."""
 
     name = "viscosity"
     needs_neighbours = True

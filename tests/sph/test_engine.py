@@ -37,6 +37,42 @@ def test_unlisted_effects_do_no_work():
     assert "artificial_viscosity" not in viscous.stats()["calls"]
 
 
+def test_wcsph_adds_the_viscosity_in_its_pressure_pass_as_the_effect_would():
+    """WCSPH absorbs the Laplacian viscosity into its pressure pass (one walk of the lists): the forces
+    stage skips the effect, and the step's accelerations are those of the effect's own pass plus the
+    plain pressure pass, to rounding."""
+    from fountain_sim.sph.effects import Viscosity, _laplacian_viscosity
+    from fountain_sim.sph.solvers.wcsph import pressure_acceleration
+
+    sim = Simulation(Scene.load("dam_break").with_overrides(
+        {"effects": ["gravity", "viscosity"], "artificial_viscosity": None, "fluid.viscosity": 0.5}))
+    sim.advance(0.1)  # the column is collapsing: pressure under it, velocities differing pair by pair
+    viscosity = next(e for e in sim.effects if isinstance(e, Viscosity))
+    assert viscosity not in sim._accelerating and sim.solver.absorbs(viscosity)
+    sim.update_neighbours()
+    sim.compute_density()
+    sim.apply_effects()
+    sim.solver.pressure_acceleration()
+    a, nl, b, n, g = sim.pool.arrays, sim.neighbours, sim.walls, sim.pool.n, sim.values["gravity"]
+    fused = a["acceleration"][:n].copy()
+
+    def plain_pressure(out):
+        pressure_acceleration(a["position"], a["mass"], a["density"], a["pressure"], n, nl.nbr, nl.count,
+                              sim.support, sim.kernel, b.position, b.psi, nl.wall_nbr, nl.wall_count, g[0], g[1],
+                              g[2], out, sim.solver._scaled)
+
+    without_viscosity = np.tile(np.asarray(g, dtype=float), (n, 1))
+    plain_pressure(without_viscosity)
+    apart = np.tile(np.asarray(g, dtype=float), (n, 1))
+    _laplacian_viscosity(a["position"], a["velocity"], a["mass"], a["density"], n, nl.nbr, nl.count, sim.support,
+                         0.5, apart)
+    assert np.abs(apart - g).max() > 0.1  # the viscosity acts
+    plain_pressure(apart)
+    assert np.abs(without_viscosity - fused).max() > 0.1  # and the fused pass adds it
+    np.testing.assert_allclose(fused, apart, rtol=0.0, atol=1e-12 * np.abs(apart).max())
+    assert sim.stats()["calls"]["viscosity"] == sim.stats()["calls"]["pressure"]
+
+
 def test_state_views_and_stats_contract():
     sim = Simulation(Scene.load("fountain"))
     sim.advance(0.02)

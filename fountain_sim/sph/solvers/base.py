@@ -48,6 +48,12 @@ class PressureSolver:
     def on_change(self, key: str, value) -> None:
         """A live setting of this solver changed (values are read from ``sim.values`` anyway)."""
 
+    def absorbs(self, effect) -> bool:
+        """Whether this solver's force pass adds ``effect``'s acceleration in its own walk of the neighbour
+        lists, so that the effect's pass is skipped (``Simulation`` asks once per effect, when it assembles
+        the step). None by default."""
+        return False
+
     def pressure_acceleration(self) -> None:
         """Add the pressure acceleration to ``sim.pool.acceleration`` (after density is known)."""
 

@@ -8,7 +8,8 @@ import numpy as np
 from numba import njit, prange
 
 from ...settings import Setting
-from ..kernels import FASTMATH, kernel_grad_factor
+from ..effects import Viscosity
+from ..kernels import FASTMATH, kernel_grad_factor, viscosity_laplacian
 from .base import PressureSolver
 
 TAIT_EXPONENT = 7.0
@@ -39,51 +40,89 @@ def equation_of_state(density, n, rest_density, stiffness, tait, clamp_negative,
         scaled[i] = p / (density[i] * density[i])
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, kind,
-                          bpos, bpsi, wnbr, wnbr_count, gx, gy, gz, acc, scaled):
-    """a_i -= sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij   (Monaghan 1992 eq. 3.3)
-             + sum_b psi_b (p_i + p_b)/rho_i^2 grad W_ib        (Akinci et al. 2012 eq. 10, mirrored)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _pressure_terms(i, pos, vel, mass, density, pressure, nbr, nbr_count, h, kind, bpos, bpsi, wnbr, wnbr_count,
+                    gx, gy, gz, scaled, viscous):
+    """Particle i's pressure acceleration and, where ``viscous`` (a constant at each call site, so the
+    compiler drops the unused branch), its velocity Laplacian, in one walk of its rows:
+
+    a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij   (Monaghan 1992 eq. 3.3)
+          -sum_b psi_b (p_i + p_b)/rho_i^2 grad W_ib        (Akinci et al. 2012 eq. 10, mirrored)
+    L_i = sum_j m_j / rho_j (v_j - v_i) lap W_ij            (the Laplacian of effects.Viscosity)
 
     with the wall pressure extrapolated hydrostatically from the fluid particle,
     p_b = max(p_i + rho_i g.(x_b - x_i), 0) (the pairwise form of Adami et al. 2012 eq. 27). With the
     plain mirror p_b = p_i the bottom layer of resting water gets half the support it needs (the
     pressure it sees below is not higher than its own) and a column at rest sags and rings.
     ``scaled`` holds p_j / rho_j^2 (``equation_of_state`` fills it), once per particle instead of once
-    per pair.
-    """
-    for i in prange(n):
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        inv_rho2 = 1.0 / (density[i] * density[i])
-        pi_term = pressure[i] * inv_rho2
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for k in range(nbr_count[i]):
-            j = nbr[i, k]
-            d0 = xi - pos[j, 0]
-            d1 = yi - pos[j, 1]
-            d2 = zi - pos[j, 2]
+    per pair."""
+    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+    ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
+    inv_rho2 = 1.0 / (density[i] * density[i])
+    pi_term = pressure[i] * inv_rho2
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    lx = 0.0
+    ly = 0.0
+    lz = 0.0
+    for k in range(nbr_count[i]):
+        j = nbr[i, k]
+        d0 = xi - pos[j, 0]
+        d1 = yi - pos[j, 1]
+        d2 = zi - pos[j, 2]
+        r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        mj = mass[j]
+        f = mj * (pi_term + scaled[j]) * kernel_grad_factor(r, h, kind)
+        ax -= f * d0
+        ay -= f * d1
+        az -= f * d2
+        if viscous:
+            g = mj / density[j] * viscosity_laplacian(r, h)
+            lx += g * (vel[j, 0] - ui)
+            ly += g * (vel[j, 1] - vi)
+            lz += g * (vel[j, 2] - wi)
+    if pressure[i] > 0.0:
+        for k in range(wnbr_count[i]):
+            j = wnbr[i, k]
+            d0 = xi - bpos[j, 0]
+            d1 = yi - bpos[j, 1]
+            d2 = zi - bpos[j, 2]
             r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            f = mass[j] * (pi_term + scaled[j]) * kernel_grad_factor(r, h, kind)
+            pb = max(pressure[i] - density[i] * (gx * d0 + gy * d1 + gz * d2), 0.0)
+            f = bpsi[j] * (pressure[i] + pb) * inv_rho2 * kernel_grad_factor(r, h, kind)
             ax -= f * d0
             ay -= f * d1
             az -= f * d2
-        if pressure[i] > 0.0:
-            for k in range(wnbr_count[i]):
-                j = wnbr[i, k]
-                d0 = xi - bpos[j, 0]
-                d1 = yi - bpos[j, 1]
-                d2 = zi - bpos[j, 2]
-                r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-                pb = max(pressure[i] - density[i] * (gx * d0 + gy * d1 + gz * d2), 0.0)
-                f = bpsi[j] * (pressure[i] + pb) * inv_rho2 * kernel_grad_factor(r, h, kind)
-                ax -= f * d0
-                ay -= f * d1
-                az -= f * d2
+    return ax, ay, az, lx, ly, lz
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, kind,
+                          bpos, bpsi, wnbr, wnbr_count, gx, gy, gz, acc, scaled):
+    """acc[i] += the pressure acceleration of ``_pressure_terms``."""
+    for i in prange(n):
+        ax, ay, az, _, _, _ = _pressure_terms(i, pos, pos, mass, density, pressure, nbr, nbr_count, h, kind, bpos,
+                                              bpsi, wnbr, wnbr_count, gx, gy, gz, scaled, False)
         acc[i, 0] += ax
         acc[i, 1] += ay
         acc[i, 2] += az
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def pressure_viscosity_acceleration(pos, vel, mass, density, pressure, n, nbr, nbr_count, h, kind, nu,
+                                    bpos, bpsi, wnbr, wnbr_count, gx, gy, gz, acc, scaled):
+    """acc[i] += the pressure acceleration + nu x the velocity Laplacian of ``_pressure_terms``: the
+    Laplacian viscosity (effects.Viscosity, kinematic viscosity ``nu`` [m^2/s]) in the pressure pass's
+    walk of the rows. Two passes gathered the neighbours' positions twice: the peer dam break's two
+    took 13.5-15.4 ms a step where this one takes 9.0-12.2 (2 threads; ``docs/experiments/
+    fused_forces.py``, docs/speed.md, *Twentieth session*)."""
+    for i in prange(n):
+        ax, ay, az, lx, ly, lz = _pressure_terms(i, pos, vel, mass, density, pressure, nbr, nbr_count, h, kind, bpos,
+                                                 bpsi, wnbr, wnbr_count, gx, gy, gz, scaled, True)
+        acc[i, 0] += ax + nu * lx
+        acc[i, 1] += ay + nu * ly
+        acc[i, 2] += az + nu * lz
 
 
 class WCSPH(PressureSolver):
@@ -102,6 +141,14 @@ class WCSPH(PressureSolver):
     def __init__(self, sim):
         super().__init__(sim)
         self._scaled = np.zeros(0)
+        self._viscosity = False  # the scene's Laplacian viscosity is added in the pressure pass
+
+    def absorbs(self, effect) -> bool:
+        """The Laplacian viscosity (``pressure_viscosity_acceleration``)."""
+        if isinstance(effect, Viscosity):
+            self._viscosity = True
+            return True
+        return False
 
     def sound_speed(self) -> float:
         """c = sqrt(dp/drho at rho0): sqrt(7 B / rho0) for Tait, sqrt(B / rho0) for linear."""
@@ -120,9 +167,16 @@ class WCSPH(PressureSolver):
                           v["fluid.eos"] == "tait", v["fluid.clamp_negative_pressure"], a["pressure"], scaled)
         nl, b = sim.neighbours, sim.walls
         g = v.get("gravity", (0.0, 0.0, 0.0))
-        pressure_acceleration(a["position"], a["mass"], a["density"], a["pressure"], n, nl.nbr, nl.count,
-                              sim.support, sim.kernel, b.position, b.psi, nl.wall_nbr, nl.wall_count,
-                              g[0], g[1], g[2], a["acceleration"], scaled)
+        nu = v["fluid.viscosity"] if self._viscosity else 0.0
+        if nu > 0.0:
+            pressure_viscosity_acceleration(a["position"], a["velocity"], a["mass"], a["density"], a["pressure"], n,
+                                            nl.nbr, nl.count, sim.support, sim.kernel, nu, b.position, b.psi,
+                                            nl.wall_nbr, nl.wall_count, g[0], g[1], g[2], a["acceleration"], scaled)
+            sim.count(Viscosity.name)
+        else:
+            pressure_acceleration(a["position"], a["mass"], a["density"], a["pressure"], n, nl.nbr, nl.count,
+                                  sim.support, sim.kernel, b.position, b.psi, nl.wall_nbr, nl.wall_count,
+                                  g[0], g[1], g[2], a["acceleration"], scaled)
         sim.count("pressure")
         self.iterations = 1
 
