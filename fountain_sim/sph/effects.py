@@ -63,6 +63,14 @@ class Gravity(Effect):
 
 
 # -------------------------------------------------------------------------------------- viscosity
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def viscosity_weight(mass_j, density_j, r, h):
+    """m_j / rho_j lap W(r) [1/m^2]: pair j's weight in the velocity Laplacian
+    sum_j m_j / rho_j (v_j - v_i) lap W_ij (``_laplacian_viscosity``; WCSPH's pressure pass and DFSPH's
+    pair rows use the same weight)."""
+    return mass_j / density_j * viscosity_laplacian(r, h)
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _laplacian_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, nu, acc):
     """a_i += nu sum_j m_j / rho_j (v_j - v_i) lap W_ij: the report's Fig. 6 (Mueller et al. 2003
@@ -77,7 +85,7 @@ def _laplacian_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, nu, acc)
             d0 = xi - pos[j, 0]
             d1 = yi - pos[j, 1]
             d2 = zi - pos[j, 2]
-            f = mass[j] / density[j] * viscosity_laplacian(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
+            f = viscosity_weight(mass[j], density[j], math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h)
             ax += f * (vel[j, 0] - vel[i, 0])
             ay += f * (vel[j, 1] - vel[i, 1])
             az += f * (vel[j, 2] - vel[i, 2])
@@ -86,10 +94,36 @@ def _laplacian_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, nu, acc)
         acc[i, 2] += nu * az
 
 
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def viscosity_from_rows(vel, n, offset, nbr_count, weight, nu, acc):
+    """``_laplacian_viscosity`` from weights stored per pair, weight[i, k] = ``viscosity_weight`` of
+    pair (i, i + offset[i, k]) (DFSPH's pair rows, ``pairs.PairCache.viscous``, filled with the gradients
+    after the density pass): no positions, square roots or kernels, only the neighbours' velocities. The
+    peer dam break's DFSPH second at 2 threads: the forces stage 5.6-6.3 -> 2.2-2.3 ms a step, the fill
+    0.9 ms dearer (docs/speed.md, *Twentieth session*; ``docs/experiments/viscosity_rows.py`` times the
+    passes alone)."""
+    for i in prange(n):
+        ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for k in range(nbr_count[i]):
+            j = i + offset[i, k]
+            w = weight[i, k]
+            ax += w * (vel[j, 0] - ui)
+            ay += w * (vel[j, 1] - vi)
+            az += w * (vel[j, 2] - wi)
+        acc[i, 0] += nu * ax
+        acc[i, 1] += nu * ay
+        acc[i, 2] += nu * az
+
+
 class Viscosity(Effect):
     """The report's viscosity force (its Fig. 6): kinematic viscosity times the SPH Laplacian of
-    velocity. Fluid-fluid only (walls are free-slip). WCSPH adds this term in its own pressure pass
-    (``PressureSolver.absorbs``: one walk of the lists for both), so there ``accelerate`` is not called."""
+    velocity. Fluid-fluid only (walls are free-slip). The solvers take it over
+    (``PressureSolver.absorbs``), so there ``accelerate`` is not called: WCSPH adds it in its own
+    pressure pass (one walk of the lists for both), DFSPH from weights stored in its pair rows
+    (``viscosity_from_rows``)."""
 
     name = "viscosity"
     needs_neighbours = True

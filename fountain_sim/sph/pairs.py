@@ -47,6 +47,7 @@ import numpy as np
 from numba import njit, prange, types
 from numba.extending import overload
 
+from .effects import viscosity_weight
 from .kernels import FASTMATH, kernel_grad_factor, kernel_gradients
 
 #: wall_up_min of a particle without wall neighbours [m^2/s^2] (finite, any lift keeps it positive)
@@ -84,10 +85,26 @@ def _entry_for(x, rows):
     return lambda x, rows: x
 
 
+def _store_weight(viscous, i, k, mass_j, density_j, r, h):
+    """viscous[i, k] = ``effects.viscosity_weight`` of the pair, or nothing where ``viscous`` is None
+    (chosen when compiled: a scene without viscosity fills as before)."""
+
+
+@overload(_store_weight, inline="always")
+def _store_weight_for(viscous, i, k, mass_j, density_j, r, h):
+    if isinstance(viscous, types.NoneType):
+        return lambda viscous, i, k, mass_j, density_j, r, h: None
+
+    def store(viscous, i, k, mass_j, density_j, r, h):
+        viscous[i, k] = viscosity_weight(mass_j, density_j, r, h)
+    return store
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def _fill(pos, mass, n, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, rho0, g0, g1, g2, unit,
-          index, fluid, fluid_sum, fluid_sq, wall, wall_up, wall_sum, wall_up_sum, wall_up_min):
-    """Fill the rows (module docstring); returns the largest |j - i| (an index too narrow for it wrapped)."""
+def _fill(pos, mass, density, n, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, rho0, g0, g1, g2, unit,
+          index, fluid, fluid_sum, fluid_sq, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, viscous):
+    """Fill the rows (module docstring), and ``viscous`` (the viscosity's weights, or None); returns the
+    largest |j - i| (an index too narrow for it wrapped)."""
     inv_rho0 = 1.0 / rho0
     inv_unit = 1.0 / unit
     blocks = min(_REACH_BLOCKS, max(n, 1))
@@ -96,16 +113,16 @@ def _fill(pos, mass, n, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, rho0, g0,
     for b in prange(blocks):
         far = 0
         for i in range(b * size, min(n, (b + 1) * size)):
-            far = max(far, _fill_row(i, pos, mass, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, inv_rho0, g0, g1,
-                                     g2, inv_unit, index, fluid, fluid_sum, fluid_sq, wall, wall_up, wall_sum,
-                                     wall_up_sum, wall_up_min))
+            far = max(far, _fill_row(i, pos, mass, density, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, inv_rho0,
+                                     g0, g1, g2, inv_unit, index, fluid, fluid_sum, fluid_sq, wall, wall_up, wall_sum,
+                                     wall_up_sum, wall_up_min, viscous))
         farthest[b] = far
     return farthest.max()
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _fill_row(i, pos, mass, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, inv_rho0, g0, g1, g2, inv_unit,
-              index, fluid, fluid_sum, fluid_sq, wall, wall_up, wall_sum, wall_up_sum, wall_up_min):
+def _fill_row(i, pos, mass, density, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, inv_rho0, g0, g1, g2, inv_unit,
+              index, fluid, fluid_sum, fluid_sq, wall, wall_up, wall_sum, wall_up_sum, wall_up_min, viscous):
     """Particle i's rows and sums; returns its largest |j - i|."""
     far = 0
     xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
@@ -120,7 +137,9 @@ def _fill_row(i, pos, mass, nbr, count, h, kind, bpos, bpsi, wnbr, wcount, inv_r
         d0 = xi - pos[j, 0]
         d1 = yi - pos[j, 1]
         d2 = zi - pos[j, 2]
-        f = mass[j] * inv_rho0 * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind)
+        r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        f = mass[j] * inv_rho0 * kernel_grad_factor(r, h, kind)
+        _store_weight(viscous, i, k, mass[j], density[j], r, h)
         a0, a1, a2 = f * d0, f * d1, f * d2
         fluid[i, 0, k] = _entry(a0 * inv_unit, fluid)
         fluid[i, 1, k] = _entry(a1 * inv_unit, fluid)
@@ -195,17 +214,20 @@ class PairCache:
         self.wall_sum = np.zeros((capacity, 3))
         self.wall_up_sum = np.zeros((capacity, 3))
         self.wall_up_min = np.zeros(capacity)
+        #: the viscosity's weights per fluid pair (``effects.viscosity_weight``) [1/m^2], float32, where a fill
+        #: was asked for them (``update(viscous=True)``); else None
+        self.viscous = None
 
     def gradients(self, i: int, count: int) -> np.ndarray:
         """The first ``count`` entries of particle i's fluid row as V_j grad W_ij [1/m], (count, 3)."""
         return self.fluid[i, :, :count].T.astype(np.float64) * self.unit
 
-    def update(self, sim, entries: str = DEFAULT_ENTRIES) -> None:
+    def update(self, sim, entries: str = DEFAULT_ENTRIES, viscous: bool = False) -> None:
         """Fill the rows of the ``sim.pool.n`` alive particles from ``sim.neighbours`` (after
         ``sim.compute_density()``); V = m / rho0 with the current ``fluid.rest_density``; ``entries``
-        (a key of ENTRY_TYPES) the fluid rows' type. The rows widen (never narrow) to the fullest row
-        of this step; the index widens to int32 for a step whose farthest pair does not fit int16
-        (filled again) and narrows back when it fits."""
+        (a key of ENTRY_TYPES) the fluid rows' type; ``viscous``: fill ``self.viscous`` too (else it is
+        None). The rows widen (never narrow) to the fullest row of this step; the index widens to int32
+        for a step whose farthest pair does not fit int16 (filled again) and narrows back when it fits."""
         nl, a, b, n = sim.neighbours, sim.pool.arrays, sim.walls, sim.pool.n
         rho0 = sim.values["fluid.rest_density"]
         if np.issubdtype(ENTRY_TYPES[entries], np.integer):  # fixed point: one unit for this step
@@ -224,12 +246,16 @@ class PairCache:
             self._alloc(*shape, np.int16 if narrow else np.int32)
         elif narrow != (self.index.dtype == np.int16):
             self.index = np.zeros(self.index.shape, dtype=np.int16 if narrow else np.int32)
+        if not viscous:
+            self.viscous = None
+        elif self.viscous is None or self.viscous.shape != self.index.shape:
+            self.viscous = np.zeros(self.index.shape, dtype=np.float32)
         g = sim.values.get("gravity", (0.0, 0.0, 0.0))
         while True:
-            self.farthest = _fill(a["position"], a["mass"], n, nl.nbr, nl.count, sim.support, sim.kernel,
-                                  b.position, b.psi, nl.wall_nbr, nl.wall_count, rho0, g[0], g[1], g[2], self.unit,
-                                  self.index, self.fluid, self.fluid_sum, self.fluid_sq, self.wall, self.wall_up,
-                                  self.wall_sum, self.wall_up_sum, self.wall_up_min)
+            self.farthest = _fill(a["position"], a["mass"], a["density"], n, nl.nbr, nl.count, sim.support,
+                                  sim.kernel, b.position, b.psi, nl.wall_nbr, nl.wall_count, rho0, g[0], g[1], g[2],
+                                  self.unit, self.index, self.fluid, self.fluid_sum, self.fluid_sq, self.wall,
+                                  self.wall_up, self.wall_sum, self.wall_up_sum, self.wall_up_min, self.viscous)
             if self.farthest <= NARROW_REACH or self.index.dtype == np.int32:
                 break
             self.index = np.zeros(self.index.shape, dtype=np.int32)  # this step's rows wrapped: fill them again

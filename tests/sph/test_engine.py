@@ -73,6 +73,38 @@ def test_wcsph_adds_the_viscosity_in_its_pressure_pass_as_the_effect_would():
     assert sim.stats()["calls"]["viscosity"] == sim.stats()["calls"]["pressure"]
 
 
+def test_dfsph_takes_the_viscosity_from_weights_in_its_pair_rows_as_the_effect_would():
+    """DFSPH absorbs the Laplacian viscosity: the pair fill stores each pair's weight and a pass over
+    those rows gives the effect's own pass's acceleration, to float32 rounding; without the effect (or at
+    nu = 0) the rows hold no weights."""
+    from fountain_sim.sph.effects import Viscosity, _laplacian_viscosity, viscosity_from_rows
+
+    viscous_scene = Scene.load("dam_break").with_overrides(
+        {"effects": ["gravity", "viscosity"], "artificial_viscosity": None, "fluid.viscosity": 0.5})
+    sim = Simulation(viscous_scene.with_solver("dfsph"))
+    sim.advance(0.1)
+    viscosity = next(e for e in sim.effects if isinstance(e, Viscosity))
+    assert viscosity not in sim._accelerating and sim.solver.absorbs(viscosity)
+    assert sim.stats()["calls"]["viscosity"] == sim.stats()["calls"]["density"] > 0
+    sim.update_neighbours()
+    sim.compute_density()
+    sim.solver._buffers()
+    sim.solver.pairs.update(sim, viscous=True)
+    a, nl, c, n = sim.pool.arrays, sim.neighbours, sim.solver.pairs, sim.pool.n
+    rows = np.zeros((n, 3))
+    viscosity_from_rows(a["velocity"], n, c.index, nl.count, c.viscous, 0.5, rows)
+    lists = np.zeros((n, 3))
+    _laplacian_viscosity(a["position"], a["velocity"], a["mass"], a["density"], n, nl.nbr, nl.count, sim.support,
+                         0.5, lists)
+    assert np.abs(lists).max() > 0.1
+    np.testing.assert_allclose(rows, lists, rtol=0.0, atol=1e-6 * np.abs(lists).max())
+    sim.solver.pairs.update(sim)
+    assert sim.solver.pairs.viscous is None
+    plain = Simulation(Scene.load("dam_break").with_solver("dfsph"))
+    plain.advance(0.02)
+    assert "viscosity" not in plain.stats()["calls"] and plain.solver.pairs.viscous is None
+
+
 def test_state_views_and_stats_contract():
     sim = Simulation(Scene.load("fountain"))
     sim.advance(0.02)

@@ -85,6 +85,7 @@ import numpy as np
 from numba import njit, prange
 
 from ...settings import Setting
+from ..effects import Viscosity, viscosity_from_rows
 from ..kernels import FASTMATH
 from ..pairs import DEFAULT_ENTRIES, ENTRY_TYPES, PairCache
 from .base import PressureSolver
@@ -568,6 +569,15 @@ class DFSPH(PressureSolver):
         self._capacity = 0
         #: V_j grad W_ij per neighbour pair of the current step
         self.pairs = PairCache()
+        self._viscosity = False  # the scene's Laplacian viscosity is taken from weights in the pair rows
+
+    def absorbs(self, effect) -> bool:
+        """The Laplacian viscosity: its weights are filled with the pair rows and its pass reads them
+        (``effects.viscosity_from_rows``), after the divergence solve as the effect's own pass ran."""
+        if isinstance(effect, Viscosity):
+            self._viscosity = True
+            return True
+        return False
 
     def _buffers(self) -> None:
         """Per-particle arrays: warm-start values as pool fields (they follow reorder and retire),
@@ -630,8 +640,9 @@ class DFSPH(PressureSolver):
             sim.enforce_boundaries(dt)
             sim.emit(dt)
             return dt
+        nu = v["fluid.viscosity"] if self._viscosity else 0.0
         with sim.timed("pairs"):
-            self.pairs.update(sim, v["dfsph.pair_rows"])
+            self.pairs.update(sim, v["dfsph.pair_rows"], viscous=nu > 0.0)
             c = self.pairs
             dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, self.factor)
             if v["dfsph.sweep"] == "gauss_seidel":
@@ -646,6 +657,10 @@ class DFSPH(PressureSolver):
             else:
                 self.divergence_iterations, self.divergence_error = 0, 0.0
         sim.apply_effects()
+        if nu > 0.0:
+            with sim.timed("forces"):
+                viscosity_from_rows(a["velocity"], n, c.index, sim.neighbours.count, c.viscous, nu, a["acceleration"])
+                sim.count(Viscosity.name)
         dt = sim.choose_dt(0.0)
         with sim.timed("pressure"):
             _predict(a["velocity"], a["acceleration"], n, dt, self.vstar)

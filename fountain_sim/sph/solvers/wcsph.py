@@ -8,8 +8,8 @@ import numpy as np
 from numba import njit, prange
 
 from ...settings import Setting
-from ..effects import Viscosity
-from ..kernels import FASTMATH, kernel_grad_factor, viscosity_laplacian
+from ..effects import Viscosity, viscosity_weight
+from ..kernels import FASTMATH, kernel_grad_factor
 from .base import PressureSolver
 
 TAIT_EXPONENT = 7.0
@@ -78,7 +78,7 @@ def _pressure_terms(i, pos, vel, mass, density, pressure, nbr, nbr_count, h, kin
         ay -= f * d1
         az -= f * d2
         if viscous:
-            g = mj / density[j] * viscosity_laplacian(r, h)
+            g = viscosity_weight(mj, density[j], r, h)
             lx += g * (vel[j, 0] - ui)
             ly += g * (vel[j, 1] - vi)
             lz += g * (vel[j, 2] - wi)
