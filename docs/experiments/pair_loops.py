@@ -196,8 +196,9 @@ def fill_variants(sim):
     no_walls = np.zeros_like(nl.wall_count)
 
     def engine(pos, mass, n, nbr, count, h, kind, inv_rho0, inv_unit, index, fluid, fsum, fsq):
-        return _fill(pos, mass, n, nbr, count, h, kind, b.position, b.psi, nl.wall_nbr, no_walls, rho0, g[0], g[1],
-                     g[2], c.unit, index, fluid, fsum, fsq, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum, c.wall_up_min)
+        return _fill(pos, mass, a["density"], n, nbr, count, h, kind, b.position, b.psi, nl.wall_nbr, no_walls, rho0,
+                     g[0], g[1], g[2], c.unit, index, fluid, fsum, fsq, c.wall, c.wall_up, c.wall_sum, c.wall_up_sum,
+                     c.wall_up_min, None)
 
     return int(nl.count[:n].sum()), {
         "pairs._fill, no wall rows": (engine, args()),
