@@ -221,7 +221,7 @@ class Simulation:
 
         self.solver = SOLVERS[scene.solver](self)
         self.effects = [EFFECTS[name](self) for name in scene.effects]
-        #: the effects whose ``accelerate`` the forces stage calls: all but those the solver's force pass absorbs
+        #: the effects whose ``accelerate`` the forces stage calls: all but those the solver takes over (``absorbs``)
         self._accelerating = [e for e in self.effects if not self.solver.absorbs(e)]
         self.emitter = FountainEmitter(self) if scene.has_emitter else None
         self.uses_grid = self.solver.needs_neighbours or any(e.needs_neighbours for e in self.effects)
@@ -340,7 +340,7 @@ class Simulation:
 
     def apply_effects(self) -> None:
         """Reset the acceleration to the effects' uniform accelerations (gravity), then let every listed
-        effect add its own (but those the solver's force pass adds: ``PressureSolver.absorbs``)."""
+        effect add its own (but those the solver takes over: ``PressureSolver.absorbs``)."""
         with self.timed("forces"):
             base = [0.0, 0.0, 0.0]
             for effect in self.effects:
