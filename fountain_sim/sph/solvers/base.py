@@ -49,9 +49,10 @@ class PressureSolver:
         """A live setting of this solver changed (values are read from ``sim.values`` anyway)."""
 
     def absorbs(self, effect) -> bool:
-        """Whether this solver's force pass adds ``effect``'s acceleration in its own walk of the neighbour
-        lists, so that the effect's pass is skipped (``Simulation`` asks once per effect, when it assembles
-        the step). None by default."""
+        """Whether this solver takes ``effect`` over: it adds the effect's acceleration in passes of its own
+        that already walk the pairs (WCSPH's pressure pass, DFSPH's pair rows), and the forces stage skips
+        the effect's ``accelerate``. ``Simulation`` asks once per effect when it assembles the step, and a
+        solver that answers True keeps the answer. None by default."""
         return False
 
     def pressure_acceleration(self) -> None:

@@ -1,5 +1,6 @@
 """Weakly compressible SPH (Monaghan 1994; Becker & Teschner 2007): pressure from an equation of
-state, then the symmetric pressure force, which conserves linear momentum pairwise."""
+state, then the symmetric pressure force, which conserves linear momentum pairwise. A scene's Laplacian
+viscosity is added in the same pass (``WCSPH.absorbs``)."""
 from __future__ import annotations
 
 import math
@@ -100,7 +101,8 @@ def _pressure_terms(i, pos, vel, mass, density, pressure, nbr, nbr_count, h, kin
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def pressure_acceleration(pos, mass, density, pressure, n, nbr, nbr_count, h, kind,
                           bpos, bpsi, wnbr, wnbr_count, gx, gy, gz, acc, scaled):
-    """acc[i] += the pressure acceleration of ``_pressure_terms``."""
+    """acc[i] += the pressure acceleration of ``_pressure_terms`` (no velocities: ``pos`` stands in for
+    them, unread)."""
     for i in prange(n):
         ax, ay, az, _, _, _ = _pressure_terms(i, pos, pos, mass, density, pressure, nbr, nbr_count, h, kind, bpos,
                                               bpsi, wnbr, wnbr_count, gx, gy, gz, scaled, False)
@@ -114,8 +116,8 @@ def pressure_viscosity_acceleration(pos, vel, mass, density, pressure, n, nbr, n
                                     bpos, bpsi, wnbr, wnbr_count, gx, gy, gz, acc, scaled):
     """acc[i] += the pressure acceleration + nu x the velocity Laplacian of ``_pressure_terms``: the
     Laplacian viscosity (effects.Viscosity, kinematic viscosity ``nu`` [m^2/s]) in the pressure pass's
-    walk of the rows. Two passes gathered the neighbours' positions twice: the peer dam break's two
-    took 13.5-15.4 ms a step where this one takes 9.0-12.2 (2 threads; ``docs/experiments/
+    walk of the rows. Two passes gathered the neighbours' positions twice: on the peer dam break the two
+    took 13.5-15.7 ms a step where this one takes 10.5-13.3 (2 threads; ``docs/experiments/
     fused_forces.py``, docs/speed.md, *Twentieth session*)."""
     for i in prange(n):
         ax, ay, az, lx, ly, lz = _pressure_terms(i, pos, vel, mass, density, pressure, nbr, nbr_count, h, kind, bpos,
