@@ -18,6 +18,9 @@ run of each compiles, and is not counted). Prints each run's lines that hold res
 - ``patches/fused_pair_rows.patch``: DFSPH's pair rows filled by the density pass (``PairCache.rows_for``),
   each fluid pair once for both its entries, instead of by ``pairs._fill`` walking the lists again
   (eighteenth session; slower on the machine it was measured on).
+- ``patches/wcsph_viscosity_apart.patch`` / ``patches/dfsph_viscosity_apart.patch``: the solver does not
+  take the Laplacian viscosity over, so the effect's own pass over the lists runs again (the twentieth
+  session's change, undone: its "before").
 - ``patches/peers_closing_speeds.patch``: ``fountain_bench peers`` runs our DFSPH with ``time.step_speed:
   closing`` (nineteenth session; fewer, dearer steps, and the mean compression near the issue's 0.05 %).
 """
