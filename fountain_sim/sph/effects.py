@@ -130,6 +130,12 @@ class Viscosity(Effect):
     SETTINGS = (Setting("fluid.viscosity", "float", 1e-3, "kinematic viscosity nu of the Laplacian term",
                         unit="m^2/s", minimum=0.0, maximum=10.0),)
 
+    @classmethod
+    def absorbed_nu(cls, sim: "Simulation") -> float:
+        """The kinematic viscosity nu [m^2/s] the solver adds itself: ``fluid.viscosity`` if the solver took
+        this effect over (``sim.absorbed``, ``PressureSolver.absorbs``), else 0."""
+        return sim.values["fluid.viscosity"] if any(isinstance(e, cls) for e in sim.absorbed) else 0.0
+
     def max_dt(self) -> float:
         """Explicit viscosity is stable for dt <= 0.125 h^2 / nu (Morris et al. 1997, eq. 36), with h the
         smoothing length (the particle spacing here); beyond it the term pumps energy in."""

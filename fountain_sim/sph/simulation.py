@@ -221,8 +221,10 @@ class Simulation:
 
         self.solver = SOLVERS[scene.solver](self)
         self.effects = [EFFECTS[name](self) for name in scene.effects]
-        #: the effects whose ``accelerate`` the forces stage calls: all but those the solver takes over (``absorbs``)
-        self._accelerating = [e for e in self.effects if not self.solver.absorbs(e)]
+        #: the effects the solver takes over (``PressureSolver.absorbs``), and those whose ``accelerate`` the
+        #: forces stage calls: all the others
+        self.absorbed = [e for e in self.effects if self.solver.absorbs(e)]
+        self._accelerating = [e for e in self.effects if e not in self.absorbed]
         self.emitter = FountainEmitter(self) if scene.has_emitter else None
         self.uses_grid = self.solver.needs_neighbours or any(e.needs_neighbours for e in self.effects)
 

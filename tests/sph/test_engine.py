@@ -48,7 +48,7 @@ def test_wcsph_adds_the_viscosity_in_its_pressure_pass_as_the_effect_would():
         {"effects": ["gravity", "viscosity"], "artificial_viscosity": None, "fluid.viscosity": 0.5}))
     sim.advance(0.1)  # the column is collapsing: pressure under it, velocities differing pair by pair
     viscosity = next(e for e in sim.effects if isinstance(e, Viscosity))
-    assert viscosity not in sim._accelerating and sim.solver.absorbs(viscosity)
+    assert sim.absorbed == [viscosity] and viscosity not in sim._accelerating
     sim.update_neighbours()
     sim.compute_density()
     sim.apply_effects()
@@ -84,7 +84,7 @@ def test_dfsph_takes_the_viscosity_from_weights_in_its_pair_rows_as_the_effect_w
     sim = Simulation(viscous_scene.with_solver("dfsph"))
     sim.advance(0.1)
     viscosity = next(e for e in sim.effects if isinstance(e, Viscosity))
-    assert viscosity not in sim._accelerating and sim.solver.absorbs(viscosity)
+    assert sim.absorbed == [viscosity] and viscosity not in sim._accelerating
     assert sim.stats()["calls"]["viscosity"] == sim.stats()["calls"]["density"] > 0
     sim.update_neighbours()
     sim.compute_density()

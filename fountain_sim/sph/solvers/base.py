@@ -48,12 +48,15 @@ class PressureSolver:
     def on_change(self, key: str, value) -> None:
         """A live setting of this solver changed (values are read from ``sim.values`` anyway)."""
 
+    #: the effect classes this solver takes over (``absorbs``)
+    ABSORBS: tuple[type, ...] = ()
+
     def absorbs(self, effect) -> bool:
-        """Whether this solver takes ``effect`` over: it adds the effect's acceleration in passes of its own
-        that already walk the pairs (WCSPH's pressure pass, DFSPH's pair rows), and the forces stage skips
-        the effect's ``accelerate``. ``Simulation`` asks once per effect when it assembles the step, and a
-        solver that answers True keeps the answer. None by default."""
-        return False
+        """Whether this solver takes ``effect`` over (an instance of one of ``ABSORBS``): it adds the
+        effect's acceleration in passes of its own that already walk the pairs (WCSPH's pressure pass,
+        DFSPH's pair rows), and the forces stage skips the effect's ``accelerate`` (``Simulation`` asks
+        once per effect when it assembles the step). None by default."""
+        return isinstance(effect, self.ABSORBS)
 
     def pressure_acceleration(self) -> None:
         """Add the pressure acceleration to ``sim.pool.acceleration`` (after density is known)."""

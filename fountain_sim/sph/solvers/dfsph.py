@@ -509,6 +509,9 @@ class DFSPH(PressureSolver):
     """Constant-density and divergence-free solves around the effects (SPlisHSPlasH's TimeStepDFSPH)."""
 
     name = "dfsph"
+    #: the Laplacian viscosity: its weights are filled with the pair rows and its pass reads them
+    #: (``effects.viscosity_from_rows``), after the divergence solve as the effect's own pass ran
+    ABSORBS = (Viscosity,)
     SETTINGS = (
         Setting("dfsph.density_tolerance", "float", 0.001,
                 "stop the constant-density solve when the mean predicted compression is below this, "
@@ -569,15 +572,6 @@ class DFSPH(PressureSolver):
         self._capacity = 0
         #: V_j grad W_ij per neighbour pair of the current step
         self.pairs = PairCache()
-        self._viscosity = False  # the scene's Laplacian viscosity is taken from weights in the pair rows
-
-    def absorbs(self, effect) -> bool:
-        """The Laplacian viscosity: its weights are filled with the pair rows and its pass reads them
-        (``effects.viscosity_from_rows``), after the divergence solve as the effect's own pass ran."""
-        if isinstance(effect, Viscosity):
-            self._viscosity = True
-            return True
-        return False
 
     def _buffers(self) -> None:
         """Per-particle arrays: warm-start values as pool fields (they follow reorder and retire),
@@ -640,7 +634,7 @@ class DFSPH(PressureSolver):
             sim.enforce_boundaries(dt)
             sim.emit(dt)
             return dt
-        nu = v["fluid.viscosity"] if self._viscosity else 0.0
+        nu = Viscosity.absorbed_nu(sim)
         with sim.timed("pairs"):
             self.pairs.update(sim, v["dfsph.pair_rows"], viscous=nu > 0.0)
             c = self.pairs

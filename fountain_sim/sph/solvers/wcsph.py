@@ -131,6 +131,8 @@ class WCSPH(PressureSolver):
     """Equation of state + symmetric pressure force, one pass per step."""
 
     name = "wcsph"
+    #: the Laplacian viscosity, added in the pressure pass (``pressure_viscosity_acceleration``)
+    ABSORBS = (Viscosity,)
     SETTINGS = (
         Setting("fluid.stiffness", "float", 50000.0, "equation-of-state stiffness B", unit="Pa",
                 minimum=1.0, maximum=1e9),
@@ -143,14 +145,6 @@ class WCSPH(PressureSolver):
     def __init__(self, sim):
         super().__init__(sim)
         self._scaled = np.zeros(0)
-        self._viscosity = False  # the scene's Laplacian viscosity is added in the pressure pass
-
-    def absorbs(self, effect) -> bool:
-        """The Laplacian viscosity (``pressure_viscosity_acceleration``)."""
-        if isinstance(effect, Viscosity):
-            self._viscosity = True
-            return True
-        return False
 
     def sound_speed(self) -> float:
         """c = sqrt(dp/drho at rho0): sqrt(7 B / rho0) for Tait, sqrt(B / rho0) for linear."""
@@ -169,7 +163,7 @@ class WCSPH(PressureSolver):
                           v["fluid.eos"] == "tait", v["fluid.clamp_negative_pressure"], a["pressure"], scaled)
         nl, b = sim.neighbours, sim.walls
         g = v.get("gravity", (0.0, 0.0, 0.0))
-        nu = v["fluid.viscosity"] if self._viscosity else 0.0
+        nu = Viscosity.absorbed_nu(sim)
         if nu > 0.0:
             pressure_viscosity_acceleration(a["position"], a["velocity"], a["mass"], a["density"], a["pressure"], n,
                                             nl.nbr, nl.count, sim.support, sim.kernel, nu, b.position, b.psi,
