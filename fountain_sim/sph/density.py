@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit, prange
 
 from .grid import first_at_or_after, row_span, slab_gap
-from .kernels import FASTMATH, kernel_w
+from .kernels import FASTMATH, kernel_w, slot
 
 #: candidates a row is tested in at once (the buffer of _slab_pairs; a longer row takes several)
 ROW_CHUNK = 64
@@ -144,11 +144,12 @@ def _row_hits(p, s, e, xi, yi, zi, x_end, h2, found, found_r2):
     stop = min(e, s + ROW_CHUNK)
     m = 0
     for j in range(s, stop):
-        if p[j, 0] >= x_end:
+        u = slot(j)
+        if p[u, 0] >= x_end:
             return m, j, j
-        d0 = xi - p[j, 0]
-        d1 = yi - p[j, 1]
-        d2 = zi - p[j, 2]
+        d0 = xi - p[u, 0]
+        d1 = yi - p[u, 1]
+        d2 = zi - p[u, 2]
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         found[m] = j
         found_r2[m] = r2
@@ -211,25 +212,25 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                         m, s, e = _row_hits(pos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
                         for q in range(m):
                             j = found[q]
+                            u = slot(j)
                             w = kernel_w(math.sqrt(found_r2[q]), h, kind)
-                            rho += mass[j] * w
-                            out[j] += mi * w
+                            rho += mass[u] * w
+                            out[u] += mi * w
                             if k < width:
-                                nbr[i, k] = j
+                                nbr[i, slot(k)] = j
                             k += 1
-                            kj = nbr_count[j]
+                            kj = nbr_count[u]
                             if kj < width:
-                                nbr[j, kj] = i
-                            nbr_count[j] = kj + 1
+                                nbr[u, slot(kj)] = i
+                            nbr_count[u] = kj + 1
                 if has_walls:
                     s, e = row_span(bspan, dims, cx, y, z, reach)
                     while s < e:
                         m, s, e = _row_hits(bpos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
                         for q in range(m):
-                            j = found[q]
-                            rho += bpsi[j] * kernel_w(math.sqrt(found_r2[q]), h, kind)
+                            rho += bpsi[slot(found[q])] * kernel_w(math.sqrt(found_r2[q]), h, kind)
                             if kw < wwidth:
-                                wnbr[i, kw] = j
+                                wnbr[i, kw] = found[q]
                             kw += 1
         out[i] += rho
         nbr_count[i] = k

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from numba import njit, prange
 
 from ..settings import Setting
-from .kernels import FASTMATH, kernel_grad_factor, viscosity_laplacian
+from .kernels import FASTMATH, kernel_grad_factor, slot, viscosity_laplacian
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulation import Simulation
@@ -81,7 +81,7 @@ def _laplacian_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, nu, acc)
         ay = 0.0
         az = 0.0
         for k in range(nbr_count[i]):
-            j = nbr[i, k]
+            j = slot(nbr[i, k])
             d0 = xi - pos[j, 0]
             d1 = yi - pos[j, 1]
             d2 = zi - pos[j, 2]
@@ -108,7 +108,7 @@ def viscosity_from_rows(vel, n, offset, nbr_count, weight, nu, acc):
         ay = 0.0
         az = 0.0
         for k in range(nbr_count[i]):
-            j = i + offset[i, k]
+            j = slot(i + offset[i, k])
             w = weight[i, k]
             ax += w * (vel[j, 0] - ui)
             ay += w * (vel[j, 1] - vi)
@@ -166,7 +166,7 @@ def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, a
         ay = 0.0
         az = 0.0
         for k in range(nbr_count[i]):
-            j = nbr[i, k]
+            j = slot(nbr[i, k])
             d0 = xi - pos[j, 0]
             d1 = yi - pos[j, 1]
             d2 = zi - pos[j, 2]
@@ -181,7 +181,7 @@ def _artificial_viscosity(pos, vel, mass, density, n, nbr, nbr_count, h, kind, a
                 az -= f * d2
         if wall_alpha > 0.0:
             for k in range(wnbr_count[i]):
-                j = wnbr[i, k]
+                j = slot(wnbr[i, k])
                 d0 = xi - bpos[j, 0]
                 d1 = yi - bpos[j, 1]
                 d2 = zi - bpos[j, 2]

@@ -23,6 +23,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .kernels import slot
+
 
 @njit(cache=True, inline="always")
 def cell_of_point(x, y, z, lo, inv_cell, dims, pad):
@@ -97,7 +99,7 @@ def _sort_occupied(cell, n, span, occupied, m_prev, starts, window, order, sorte
             span[x, 1] = 0
     m = 0
     for i in range(n):  # count per cell in span[:, 1]; list each occupied cell once
-        c = cell[i]
+        c = slot(cell[i])
         if span[c, 1] == 0:
             occupied[m] = c
             m += 1
@@ -110,10 +112,11 @@ def _sort_occupied(cell, n, span, occupied, m_prev, starts, window, order, sorte
         span[c, 1] = starts[k]  # cursor
     for i in range(n):
         c = cell[i]
-        k = span[c, 1]
-        order[k] = i
-        sorted_cell[k] = c
-        span[c, 1] = k + 1
+        u = slot(c)
+        k = span[u, 1]
+        order[slot(k)] = i
+        sorted_cell[slot(k)] = c
+        span[u, 1] = k + 1
     for k in range(m - 1, -1, -1):  # nearest occupied cell at or after x wins
         c = occupied[k]
         for x in range(c - window, c + 1):
@@ -145,9 +148,9 @@ def _order_cells_by_x(pos, m, starts, order):
             continue
         for a in range(starts[k] + 1, starts[k + 1]):
             o = order[a]
-            x = pos[o, 0]
+            x = pos[slot(o), 0]
             b = a - 1
-            while b >= starts[k] and pos[order[b], 0] > x:
+            while b >= starts[k] and pos[slot(order[b]), 0] > x:
                 order[b + 1] = order[b]
                 b -= 1
             order[b + 1] = o

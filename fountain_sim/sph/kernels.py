@@ -18,6 +18,17 @@ from numba import njit
 #: Jacobi sweep); no finite-math flags, so inf and NaN still behave
 FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 
+
+@njit(cache=True, inline="always")
+def slot(j):
+    """j as an unsigned array index, for a neighbour index read from memory (a list, a row's offset):
+    numba then indexes without its negative-index wraparound, the sign test, mask and add it puts
+    before every load through a signed index (LLVM drops them only where it can prove the index
+    non-negative, as for a loop's own counter). The DFSPH error pass took 10-16 % less time with it
+    (docs/speed.md, *Twenty-first session*). Only for an index known to be >= 0: a negative one reads
+    out of bounds instead of wrapping to the array's end."""
+    return np.uint64(j)
+
 CUBIC = 0
 WENDLAND = 1
 KERNELS = {"cubic": CUBIC, "wendland": WENDLAND}

@@ -48,7 +48,7 @@ from numba import njit, prange, types
 from numba.extending import overload
 
 from .effects import viscosity_weight
-from .kernels import FASTMATH, kernel_grad_factor, kernel_gradients
+from .kernels import FASTMATH, kernel_grad_factor, kernel_gradients, slot
 
 #: wall_up_min of a particle without wall neighbours [m^2/s^2] (finite, any lift keeps it positive)
 NO_WALL = 1.0e30
@@ -134,12 +134,13 @@ def _fill_row(i, pos, mass, density, nbr, count, h, kind, bpos, bpsi, wnbr, wcou
         j = nbr[i, k]
         index[i, k] = j - i
         far = max(far, abs(j - i))
-        d0 = xi - pos[j, 0]
-        d1 = yi - pos[j, 1]
-        d2 = zi - pos[j, 2]
+        u = slot(j)
+        d0 = xi - pos[u, 0]
+        d1 = yi - pos[u, 1]
+        d2 = zi - pos[u, 2]
         r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        f = mass[j] * inv_rho0 * kernel_grad_factor(r, h, kind)
-        _store_weight(viscous, i, k, mass[j], density[j], r, h)
+        f = mass[u] * inv_rho0 * kernel_grad_factor(r, h, kind)
+        _store_weight(viscous, i, k, mass[u], density[u], r, h)
         a0, a1, a2 = f * d0, f * d1, f * d2
         fluid[i, 0, k] = _entry(a0 * inv_unit, fluid)
         fluid[i, 1, k] = _entry(a1 * inv_unit, fluid)
@@ -160,7 +161,7 @@ def _fill_row(i, pos, mass, density, nbr, count, h, kind, bpos, bpsi, wnbr, wcou
     uz = 0.0
     low = NO_WALL
     for k in range(wcount[i]):
-        j = wnbr[i, k]
+        j = slot(wnbr[i, k])
         d0 = xi - bpos[j, 0]
         d1 = yi - bpos[j, 1]
         d2 = zi - bpos[j, 2]

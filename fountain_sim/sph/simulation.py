@@ -25,7 +25,7 @@ from .effects import EFFECTS
 from .emitters import FountainEmitter
 from .guard import StepGuard
 from .grid import UniformGrid, choose_reach
-from .kernels import FASTMATH, KERNELS, lattice_density_sum
+from .kernels import FASTMATH, KERNELS, lattice_density_sum, slot
 from .scene import Scene, SceneError
 from .solvers import SOLVERS
 from .state import BLOCK, ParticleState
@@ -138,11 +138,12 @@ def _closing_speed(pos, vel, n, nbr, count, bpos, wnbr, wall_count):
             j = nbr[i, k]
             if j < i:
                 continue
-            d0, d1, d2 = xi - pos[j, 0], yi - pos[j, 1], zi - pos[j, 2]
-            closing = min((ui - vel[j, 0]) * d0 + (vi - vel[j, 1]) * d1 + (wi - vel[j, 2]) * d2, 0.0)
+            u = slot(j)
+            d0, d1, d2 = xi - pos[u, 0], yi - pos[u, 1], zi - pos[u, 2]
+            closing = min((ui - vel[u, 0]) * d0 + (vi - vel[u, 1]) * d1 + (wi - vel[u, 2]) * d2, 0.0)
             row = max(row, closing * closing / max(d0 * d0 + d1 * d1 + d2 * d2, 1e-300))
         for k in range(wall_count[i]):
-            b = wnbr[i, k]
+            b = slot(wnbr[i, k])
             d0, d1, d2 = xi - bpos[b, 0], yi - bpos[b, 1], zi - bpos[b, 2]
             closing = min(ui * d0 + vi * d1 + wi * d2, 0.0)
             row = max(row, closing * closing / max(d0 * d0 + d1 * d1 + d2 * d2, 1e-300))

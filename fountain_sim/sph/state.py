@@ -21,6 +21,8 @@ from collections import deque
 import numpy as np
 from numba import njit, prange
 
+from .kernels import slot
+
 #: kind of a particle: part of an initial fluid block, or launched by an emitter (only those age out).
 BLOCK = 0
 EMITTED = 1
@@ -29,7 +31,7 @@ EMITTED = 1
 @njit(cache=True, parallel=True)
 def _gather_2d(src, order, n, dst):
     for k in prange(n):
-        i = order[k]
+        i = slot(order[k])
         for a in range(src.shape[1]):
             dst[k, a] = src[i, a]
 
@@ -37,7 +39,7 @@ def _gather_2d(src, order, n, dst):
 @njit(cache=True, parallel=True)
 def _gather_1d(src, order, n, dst):
     for k in prange(n):
-        dst[k] = src[order[k]]
+        dst[k] = src[slot(order[k])]
 
 
 @njit(cache=True, inline="always")
@@ -62,7 +64,7 @@ def _gather_groups(order, n, rows_src, rows_dst, real_src, real_dst, int_src, in
     launch per reorder instead of one per field (the 1,928-particle fountain's reorder 56-58 -> 37-38 us
     a step at 2 threads; docs/speed.md, seventeenth session)."""
     for k in prange(n):
-        _copy_row(order[k], k, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst)
+        _copy_row(slot(order[k]), k, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst)
 
 
 @njit(cache=True)

@@ -86,7 +86,7 @@ from numba import njit, prange
 
 from ...settings import Setting
 from ..effects import Viscosity, viscosity_from_rows
-from ..kernels import FASTMATH
+from ..kernels import FASTMATH, slot
 from ..pairs import DEFAULT_ENTRIES, ENTRY_TYPES, PairCache
 from .base import PressureSolver
 
@@ -140,7 +140,7 @@ def dfsph_errors(vel, density, n, offset, nbr_count, wnbr_count, fluid, unit, wa
             vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
             fluid_rate = 0.0
             for k in range(nbr_count[i]):
-                j = i + offset[i, k]
+                j = slot(i + offset[i, k])
                 fluid_rate += fluid[i, 0, k] * (vx - vel[j, 0]) + fluid[i, 1, k] * (vy - vel[j, 1]) + \
                     fluid[i, 2, k] * (vz - vel[j, 2])
             rate = unit * fluid_rate + WALL_MIRROR * (vx * wall_sum[i, 0] + vy * wall_sum[i, 1] + vz * wall_sum[i, 2])
@@ -206,7 +206,7 @@ def dfsph_correct(n, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, 
         fy = 0.0
         fz = 0.0
         for kk in range(nbr_count[i]):
-            both = ki + k[i + offset[i, kk]]
+            both = ki + k[slot(i + offset[i, kk])]
             fx += fluid[i, 0, kk] * both
             fy += fluid[i, 1, kk] * both
             fz += fluid[i, 2, kk] * both
@@ -319,7 +319,7 @@ def _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wal
     sy = 0.0
     sz = 0.0
     for k in range(nbr_count[i]):
-        j = i + offset[i, k]
+        j = slot(i + offset[i, k])
         f0 = fluid[i, 0, k]
         f1 = fluid[i, 1, k]
         f2 = fluid[i, 2, k]
@@ -350,7 +350,7 @@ def _gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wal
     # V_i grad W_ji = -(m_i / m_j) V_j grad W_ij: the pair's two terms stay opposite (momentum)
     ci = c * mass[i]
     for k in range(nbr_count[i]):
-        j = i + offset[i, k]
+        j = slot(i + offset[i, k])
         r = ci * inv_mass[j]
         vel[j, 0] += r * fluid[i, 0, k]
         vel[j, 1] += r * fluid[i, 1, k]

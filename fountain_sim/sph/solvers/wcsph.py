@@ -10,7 +10,7 @@ from numba import njit, prange
 
 from ...settings import Setting
 from ..effects import Viscosity, viscosity_weight
-from ..kernels import FASTMATH, kernel_grad_factor
+from ..kernels import FASTMATH, kernel_grad_factor, slot
 from .base import PressureSolver
 
 TAIT_EXPONENT = 7.0
@@ -68,7 +68,7 @@ def _pressure_terms(i, pos, vel, mass, density, pressure, nbr, nbr_count, h, kin
     ly = 0.0
     lz = 0.0
     for k in range(nbr_count[i]):
-        j = nbr[i, k]
+        j = slot(nbr[i, k])
         d0 = xi - pos[j, 0]
         d1 = yi - pos[j, 1]
         d2 = zi - pos[j, 2]
@@ -85,7 +85,7 @@ def _pressure_terms(i, pos, vel, mass, density, pressure, nbr, nbr_count, h, kin
             lz += g * (vel[j, 2] - wi)
     if pressure[i] > 0.0:
         for k in range(wnbr_count[i]):
-            j = wnbr[i, k]
+            j = slot(wnbr[i, k])
             d0 = xi - bpos[j, 0]
             d1 = yi - bpos[j, 1]
             d2 = zi - bpos[j, 2]
