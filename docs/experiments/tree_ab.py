@@ -21,6 +21,9 @@ run of each compiles, and is not counted). Prints each run's lines that hold res
 - ``patches/wcsph_viscosity_apart.patch`` / ``patches/dfsph_viscosity_apart.patch``: the solver does not
   take the Laplacian viscosity over, so the effect's own pass over the lists runs again (the twentieth
   session's change, undone: its "before").
+- ``patches/signed_indices.patch``: the neighbour indices that the pair loops read from memory index
+  signed again (numba's negative-index wraparound before each load), the twenty-first session's
+  ``kernels.slot`` undone: its "before".
 - ``patches/peers_closing_speeds.patch``: ``fountain_bench peers`` runs our DFSPH with ``time.step_speed:
   closing`` (nineteenth session; fewer, dearer steps, and the mean compression near the issue's 0.05 %).
 """
