@@ -24,8 +24,8 @@ def slot(j):
     """j as an unsigned array index, for a neighbour index read from memory (a list, a row's offset):
     numba then indexes without its negative-index wraparound, the sign test, mask and add it puts
     before every load through a signed index (LLVM drops them only where it can prove the index
-    non-negative, as for a loop's own counter). The DFSPH error pass took 10-16 % less time with it
-    (docs/speed.md, *Twenty-first session*). Only for an index known to be >= 0: a negative one reads
+    non-negative, as for a loop's own counter). The DFSPH error pass took 9-17 % less time with it,
+    the peer dam break's DFSPH second 11-22 % (docs/speed.md, *Twenty-first session*). Only for an index known to be >= 0: a negative one reads
     out of bounds instead of wrapping to the array's end."""
     return np.uint64(j)
 
