@@ -25,9 +25,10 @@ def slot(j):
     numba then indexes without its negative-index wraparound, the sign test, mask and add it puts
     before every load through a signed index (LLVM drops them only where it can prove the index
     non-negative, as for a loop's own counter). The DFSPH error pass took 9-17 % less time with it,
-    the peer dam break's DFSPH second 11-22 % (docs/speed.md, *Twenty-first session*). Only for an index known to be >= 0: a negative one reads
-    out of bounds instead of wrapping to the array's end."""
+    the peer dam break's DFSPH second 11-22 % (docs/speed.md, *Twenty-first session*). Only for an
+    index known to be >= 0: a negative one reads out of bounds instead of wrapping to the array's end."""
     return np.uint64(j)
+
 
 CUBIC = 0
 WENDLAND = 1
