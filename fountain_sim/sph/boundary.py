@@ -11,7 +11,8 @@ V_b = 1 / sum_k W_bk is made for a single layer and over-weights the inner layer
 and a single layer leaves edges and corners under-dense (then pressure, clamped at 0, does not push
 and fluid leaks). Fluid particles add sum_b psi_b W_ib to their density (Akinci eq. 6) and feel
 -psi_b 2 p_i / rho_i^2 grad W_ib (Akinci eq. 10 with the pressure mirrored onto the wall).
-Walls are static, so they are sorted into their own grid once.
+Walls are static, so they are sorted into their own grid once, and each half cell of that grid
+keeps the wall particles within reach of it (``half_cell_tables``), which the density pass tests.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .grid import UniformGrid
+from .grid import UniformGrid, row_span
 
 
 class Lattice:
@@ -139,34 +140,126 @@ def sample_geometry(lattice: Lattice, items: list[dict], layers: int) -> np.ndar
     return pts[np.sort(first)]
 
 
+@njit(cache=True, inline="always")
+def half_cell(c, upper, lo, cell, first, last, margin):
+    """Bounds (below, above) [m] along one axis of the lower (``upper`` 0) or upper (1) half of cell c
+    (cells ``first``..``last`` on that axis), widened by ``margin``; the outer half of a border cell
+    reaches to infinity, since points outside the grid are binned into the border cells. A point of
+    cell c is in the upper half when coord >= lo + (c + 0.5) cell (``density._slab_pairs``)."""
+    below = lo + (c + 0.5 * upper) * cell - margin
+    above = lo + (c + 0.5 + 0.5 * upper) * cell + margin
+    if upper == 0 and c == first:
+        below = -np.inf
+    if upper == 1 and c == last:
+        above = np.inf
+    return below, above
+
+
+@njit(cache=True)
+def _half_cell_walls(bpos, bspan, dims, lo, cell, reach, pad, h2, cx, cy, cz, half, out, at):
+    """The wall rows within sqrt(h2) of half-cell ``half`` (bit 0 x, 1 y, 2 z: the upper half) of cell
+    (cx, cy, cz), in ascending order, written to out[at:] when out is large enough; returns how many."""
+    margin = 1e-6 * cell
+    x0, x1 = half_cell(cx, half & 1, lo[0], cell, pad, dims[0] - 1 - pad, margin)
+    y0, y1 = half_cell(cy, (half >> 1) & 1, lo[1], cell, 0, dims[1] - 1, margin)
+    z0, z1 = half_cell(cz, (half >> 2) & 1, lo[2], cell, 0, dims[2] - 1, margin)
+    count = 0
+    for dz in range(-reach, reach + 1):
+        z = cz + dz
+        if z < 0 or z >= dims[2]:
+            continue
+        for dy in range(-reach, reach + 1):
+            y = cy + dy
+            if y < 0 or y >= dims[1]:
+                continue
+            s, e = row_span(bspan, dims, cx, y, z, reach)
+            for b in range(s, e):
+                px, py, pz = bpos[b, 0], bpos[b, 1], bpos[b, 2]
+                d0 = max(x0 - px, px - x1, 0.0)
+                d1 = max(y0 - py, py - y1, 0.0)
+                d2 = max(z0 - pz, pz - z1, 0.0)
+                if d0 * d0 + d1 * d1 + d2 * d2 < h2:
+                    if at + count < out.shape[0]:
+                        out[at + count] = b
+                    count += 1
+    return count
+
+
+@njit(cache=True)
+def half_cell_tables(bpos, bspan, dims, lo, cell, reach, pad, h):
+    """Per fluid-grid cell, the wall particles that can lie within ``h`` [m] of a point in each of
+    its eight half cells (halved on each axis), for the density pass: ``first[c]`` is the row of cell
+    c's first half cell in ``spans`` (eight rows, half-cell index 4 z + 2 y + x with 1 for an upper
+    half), or -1 when no wall lies within reach of the cell; ``spans[q]`` is the range of half cell
+    q's wall rows in ``rows``, ascending. A half cell holds about 2.5 x the wall neighbours of a point
+    in it (the half cell grown by h, against a ball of h), where the rows of the grid's cells around a
+    point held about 6 x (the fountain's basin water: 44 wall candidates for 7.3 neighbours)."""
+    plane = dims[0] * dims[1]
+    first = np.full(plane * dims[2], -1, dtype=np.int32)
+    cells = 0
+    for cz in range(dims[2]):
+        for cy in range(dims[1]):
+            for cx in range(pad, dims[0] - pad):
+                near = False
+                for dz in range(-reach, reach + 1):
+                    for dy in range(-reach, reach + 1):
+                        z, y = cz + dz, cy + dy
+                        if 0 <= z < dims[2] and 0 <= y < dims[1]:
+                            s, e = row_span(bspan, dims, cx, y, z, reach)
+                            near = near or s < e
+                if near:
+                    first[cx + dims[0] * (cy + dims[1] * cz)] = 8 * cells
+                    cells += 1
+    spans = np.zeros((8 * cells, 2), dtype=np.int32)
+    h2 = h * h
+    none = np.zeros(0, dtype=np.int32)
+    total = 0
+    for c in range(first.size):
+        if first[c] >= 0:
+            cx, cy, cz = c % dims[0], (c // dims[0]) % dims[1], c // plane
+            for half in range(8):
+                q = first[c] + half
+                spans[q, 0] = total
+                total += _half_cell_walls(bpos, bspan, dims, lo, cell, reach, pad, h2, cx, cy, cz, half, none, 0)
+                spans[q, 1] = total
+    rows = np.zeros(total, dtype=np.int32)
+    for c in range(first.size):
+        if first[c] >= 0:
+            cx, cy, cz = c % dims[0], (c // dims[0]) % dims[1], c // plane
+            for half in range(8):
+                q = first[c] + half
+                _half_cell_walls(bpos, bspan, dims, lo, cell, reach, pad, h2, cx, cy, cz, half, rows, spans[q, 0])
+    return first, spans, rows
+
+
+def wall_grid(lo, hi, support: float, n: int, reach: int) -> UniformGrid:
+    """The grid the walls are sorted on: the fluid grid's cells (``Simulation`` builds both alike).
+    Only the tables are kept from it."""
+    return UniformGrid(lo, hi, support / reach, max(n, 1), reach)
+
+
 class BoundaryParticles:
-    """Static wall samples sorted on a grid identical to the fluid grid; ``psi`` [kg] per particle."""
+    """Static wall samples sorted on a grid identical to the fluid grid (``wall_grid``); ``psi`` [kg] per
+    particle. ``first``, ``spans``, ``rows``: the walls each half cell of that grid can reach
+    (``half_cell_tables``), which the density pass tests."""
 
     def __init__(self, positions: np.ndarray, lo, hi, support: float, rest_volume: float, rest_density: float,
                  reach: int = 1):
         n = positions.shape[0]
-        self.grid = UniformGrid(lo, hi, support / reach, max(n, 1), reach)
+        g = wall_grid(lo, hi, support, n, reach)
         pos = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
-        if n:  # by cell, within a cell by x: a row's span is in ascending x (density.py tests a window of it)
-            pos = pos[self.grid.sort(pos, n)]
+        if n:  # by cell, within a cell by x: the tables list each half cell's walls in ascending order
+            pos = pos[g.sort(pos, n)]
         self.position = np.ascontiguousarray(pos)
         self.n = n
+        self.first, self.spans, self.rows = half_cell_tables(self.position, g.span, g.dims, g.lo, g.cell_size,
+                                                             g.reach, g.pad, support)
         self.volume = np.full(n, rest_volume)
         self.psi = np.zeros(n)
         self.set_rest_density(rest_density)
 
     def set_rest_density(self, rest_density: float) -> None:
         np.multiply(self.volume, rest_density, out=self.psi)
-
-    def share_table(self, fluid_grid: UniformGrid) -> None:
-        """Put this grid's cell table beside ``fluid_grid``'s (same cells) in one (cells, 4) array, so
-        the density pass reads a row's fluid and wall spans from one cache line (idempotent)."""
-        if self.grid.span.base is not None and self.grid.span.base is fluid_grid.span.base:
-            return
-        table = np.empty((fluid_grid.span.shape[0], 4), dtype=np.int32)
-        table[:, :2] = fluid_grid.span
-        table[:, 2:] = self.grid.span
-        fluid_grid.span, self.grid.span = table[:, :2], table[:, 2:]
 
 
 @njit(cache=True, parallel=True)

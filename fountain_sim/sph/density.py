@@ -8,7 +8,11 @@ the step (pressure, viscosity, solver iterations) loops over about 30 neighbours
 Fluid pairs are visited once (Ihmsen et al. 2014, sec. 4.1's symmetry): particle i looks only
 forward in cell order (its own cell after i, the cells after its own in its row, and the rows after
 its own), and each pair found adds to both densities and both lists. That halves the distance tests
-and kernel evaluations. Walls are not symmetric (no wall lists), so i looks at all of its wall rows.
+and kernel evaluations. Walls are not symmetric (no wall lists), so i tests every wall particle that
+can lie within reach of its half cell (``boundary.half_cell_tables``: about 25 candidates for 6.5
+wall neighbours on the fountain's basin water, where the grid's nine rows of wall cells around it,
+each cut at the reach left in x, held 55; the density pass 1.49 -> 0.96 ms at 1 thread there, the peer
+dam break's at 0.3 s 36.4 -> 30.2 ms: docs/speed.md, *Twenty-second session*).
 
 rho_i = sum_j m_j W_ij (self included) + sum_b psi_b W_ib  (Akinci et al. 2012, eq. 6).
 """
@@ -76,8 +80,8 @@ def _slab_plan(cell, n, dims, layers, rows, workers, starts):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
-                       layers, workers, axis, starts, nbr, nbr_count, wnbr, wnbr_count, out):
+def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bfirst,
+                       bspans, brows, layers, workers, axis, starts, nbr, nbr_count, wnbr, wnbr_count, out):
     """Fill density out[:n] and the lists. Counts are the true neighbour counts; where one exceeds the
     list width only the first ``width`` were stored, and the caller widens the lists and calls again.
 
@@ -119,7 +123,7 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
                         last = a + first_at_or_after(cell[a:b], b - a, z * plane + y1 * dims[0])
                         if first < last:
                             _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi,
-                                        bspan, nbr, nbr_count, wnbr, wnbr_count, out, first, last)
+                                        bfirst, bspans, brows, nbr, nbr_count, wnbr, wnbr_count, out, first, last)
         return
     # the slab pairs (2 p, 2 p + 1) that hold occupied layers (cells are sorted, z slowest); slabs stay
     # on the same grid of layers whatever is occupied, so the summation order does not shift
@@ -130,8 +134,8 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
             for pair in range(worker, pairs, workers):
                 z0 = (2 * (pair_first + pair) + phase) * layers
                 z1 = min(z0 + layers, dims[2])
-                _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
-                            nbr, nbr_count, wnbr, wnbr_count, out, first_at_or_after(cell, n, z0 * plane),
+                _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bfirst,
+                            bspans, brows, nbr, nbr_count, wnbr, wnbr_count, out, first_at_or_after(cell, n, z0 * plane),
                             first_at_or_after(cell, n, z1 * plane))
 
 
@@ -158,11 +162,33 @@ def _row_hits(p, s, e, xi, yi, zi, x_end, h2, found, found_r2):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bspan,
-                nbr, nbr_count, wnbr, wnbr_count, out, first, last):
-    """The pairs of particles first..last-1 (one slab) with their forward fluid and all wall candidates.
+def _list_hits(p, rows, s, e, xi, yi, zi, h2, found, found_r2):
+    """``_row_hits`` for the candidates p[rows[s:e]] (at most ROW_CHUNK of them, in no order of x):
+    the first ``hits`` slots of found / found_r2 get the candidate and its squared distance for those
+    within the support. Returns (hits, next)."""
+    stop = min(e, s + ROW_CHUNK)
+    m = 0
+    for k in range(s, stop):
+        b = rows[slot(k)]
+        u = slot(b)
+        d0 = xi - p[u, 0]
+        d1 = yi - p[u, 1]
+        d2 = zi - p[u, 2]
+        r2 = d0 * d0 + d1 * d1 + d2 * d2
+        found[m] = b
+        found_r2[m] = r2
+        m += 1 if r2 < h2 else 0
+    return m, stop
 
-    A row's fluid and walls are in ascending x (grid.py, boundary.py), so a row's walk stops at the
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bfirst, bspans, brows,
+                nbr, nbr_count, wnbr, wnbr_count, out, first, last):
+    """The pairs of particles first..last-1 (one slab) with their forward fluid candidates, then with the
+    wall candidates of each one's half cell (``bfirst``, ``bspans``, ``brows``: ``boundary.half_cell_tables``;
+    a wall row comes out in ascending order, as the grid's rows of wall cells gave it).
+
+    A row's fluid is in ascending x (grid.py), so a row's walk stops at the
     first candidate past the reach left in x, xi + sqrt(h^2 - gy^2 - gz^2). It starts at the row's
     first candidate: on moving water a loop that first skipped those left of xi - sqrt(...) ended
     where the branch predictor missed it once per row, and took longer than testing them (the
@@ -172,7 +198,6 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
     r2 < h2``), the second evaluates the kernel and writes the lists for the neighbours only. One loop
     that branched on each test mispredicted a third of them: the peer dam break's pass took 17.1 ms in
     one loop against 13.0 in two at one thread (docs/speed.md, fifth session)."""
-    has_walls = bpos.shape[0] > 0
     width = nbr.shape[1]
     wwidth = wnbr.shape[1]
     h2 = h * h
@@ -190,12 +215,12 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
         rho = 0.0
         k = nbr_count[i]
         kw = 0
-        for dz in range(-reach, reach + 1):
+        for dz in range(0, reach + 1):  # the forward rows: fluid pairs (i, j > i)
             z = cz + dz
-            if z < 0 or z >= dims[2]:
+            if z >= dims[2]:
                 continue
             gz = slab_gap(zi, z, lo[2], cell_size, dims[2])
-            for dy in range(-reach, reach + 1):
+            for dy in range(-reach if dz > 0 else 0, reach + 1):
                 y = cy + dy
                 if y < 0 or y >= dims[1]:
                     continue
@@ -204,34 +229,37 @@ def _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, b
                     continue  # the whole row is out of reach
                 # where the row leaves reach in x (the margin keeps rounding from cutting a neighbour off)
                 x_end = xi + math.sqrt(h2 - gy * gy - gz * gz) + margin
-                if dz > 0 or (dz == 0 and dy >= 0):  # a forward row: fluid pairs (i, j > i)
-                    s, e = row_span(span, dims, cx, y, z, reach)
-                    if dz == 0 and dy == 0:
-                        s = i + 1
-                    while s < e:
-                        m, s, e = _row_hits(pos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
-                        for q in range(m):
-                            j = found[q]
-                            u = slot(j)
-                            w = kernel_w(math.sqrt(found_r2[q]), h, kind)
-                            rho += mass[u] * w
-                            out[u] += mi * w
-                            if k < width:
-                                nbr[i, slot(k)] = j
-                            k += 1
-                            kj = nbr_count[u]
-                            if kj < width:
-                                nbr[u, slot(kj)] = i
-                            nbr_count[u] = kj + 1
-                if has_walls:
-                    s, e = row_span(bspan, dims, cx, y, z, reach)
-                    while s < e:
-                        m, s, e = _row_hits(bpos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
-                        for q in range(m):
-                            rho += bpsi[slot(found[q])] * kernel_w(math.sqrt(found_r2[q]), h, kind)
-                            if kw < wwidth:
-                                wnbr[i, kw] = found[q]
-                            kw += 1
+                s, e = row_span(span, dims, cx, y, z, reach)
+                if dz == 0 and dy == 0:
+                    s = i + 1
+                while s < e:
+                    m, s, e = _row_hits(pos, s, e, xi, yi, zi, x_end, h2, found, found_r2)
+                    for q in range(m):
+                        j = found[q]
+                        u = slot(j)
+                        w = kernel_w(math.sqrt(found_r2[q]), h, kind)
+                        rho += mass[u] * w
+                        out[u] += mi * w
+                        if k < width:
+                            nbr[i, slot(k)] = j
+                        k += 1
+                        kj = nbr_count[u]
+                        if kj < width:
+                            nbr[u, slot(kj)] = i
+                        nbr_count[u] = kj + 1
+        half = bfirst[c]
+        if half >= 0:  # walls within reach of the cell: test those its half cell can reach
+            half += 1 if xi >= lo[0] + (cx + 0.5) * cell_size else 0
+            half += 2 if yi >= lo[1] + (cy + 0.5) * cell_size else 0
+            half += 4 if zi >= lo[2] + (cz + 0.5) * cell_size else 0
+            s, e = bspans[half, 0], bspans[half, 1]
+            while s < e:
+                m, s = _list_hits(bpos, brows, s, e, xi, yi, zi, h2, found, found_r2)
+                for q in range(m):
+                    rho += bpsi[slot(found[q])] * kernel_w(math.sqrt(found_r2[q]), h, kind)
+                    if kw < wwidth:
+                        wnbr[i, kw] = found[q]
+                    kw += 1
         out[i] += rho
         nbr_count[i] = k
         wnbr_count[i] = kw
@@ -290,7 +318,8 @@ class NeighbourLists:
         thickness = rows if axis == SLABS_Y else layers
         while True:
             _density_and_lists(pos, mass, n, grid.cell, grid.span, grid.dims, grid.lo, grid.cell_size,
-                               grid.reach, h, kind, walls.position, walls.psi, walls.grid.span, thickness,
+                               grid.reach, h, kind, walls.position, walls.psi, walls.first, walls.spans,
+                               walls.rows, thickness,
                                workers, axis, self._starts, self.nbr, self.count, self.wall_nbr, self.wall_count,
                                out)
             self.fullest = int(self.count[:n].max()) if n else 0

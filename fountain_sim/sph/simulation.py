@@ -327,7 +327,6 @@ class Simulation:
             return
         few = self.pool.n < (GRID_PARALLEL_MIN if wakeups_are_slow() else GRID_PARALLEL_MIN_TBB)
         with self.timed("grid"), numba_threads(1 if few else None):
-            self.walls.share_table(self.grid)
             order = self.grid.sort(self.pool.arrays["position"], self.pool.n)
             self.pool.reorder(order)
             self.count("grid")

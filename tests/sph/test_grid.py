@@ -133,8 +133,32 @@ def test_density_and_wall_lists_match_brute_force(reach, layers, axis):
     ww = kernel_values(rw.ravel(), h, 0).reshape(rw.shape)
     np.testing.assert_allclose(rho, wf @ mass + ww @ b.psi, rtol=1e-12)
     for i in range(n):
-        assert set(lists.wall_nbr[i, :lists.wall_count[i]]) == set(np.nonzero(rw[i] < h)[0])
+        assert list(lists.wall_nbr[i, :lists.wall_count[i]]) == list(np.nonzero(rw[i] < h)[0]), "ascending"
         assert sorted(lists.nbr[i, :lists.count[i]]) == sorted(set(np.nonzero(rf[i] < h)[0]) - {i})
+
+
+@pytest.mark.parametrize("reach", [1, 2])
+def test_wall_lists_on_half_cell_faces_and_outside_the_grid(reach):
+    """The walls' half-cell tables (``boundary.half_cell_tables``) miss no wall neighbour of a particle on
+    a half cell's face, a hair off it, or outside the grid (binned into a border cell, whose outer halves
+    reach to infinity), with walls there too."""
+    rng = np.random.default_rng(5)
+    lo, hi, h = np.zeros(3), np.ones(3), 0.1
+    half = 0.5 * h / reach
+    faces = rng.integers(-2, int(round(1.0 / half)) + 3, (600, 3)) * half
+    pts = faces + rng.choice([-1e-12, 0.0, 1e-12], faces.shape)
+    walls = np.concatenate([rng.integers(-2, int(round(1.0 / half)) + 3, (600, 3)) * half,
+                            rng.uniform(-0.3, 1.3, (600, 3))])
+    n = len(pts)
+    grid = UniformGrid(lo, hi, h / reach, n, reach)
+    p = np.ascontiguousarray(pts[grid.sort(pts, n)])
+    b = BoundaryParticles(walls, lo, hi, h, 1.0, 1000.0, reach)
+    lists = NeighbourLists(n, 2.0)
+    lists.density(p, np.ones(n), n, grid, b, h, 0, np.zeros(n))
+    rw = np.sqrt(((p[:, None] - b.position[None]) ** 2).sum(-1))
+    found = [list(lists.wall_nbr[i, :lists.wall_count[i]]) for i in range(n)]
+    assert found == [list(np.nonzero(rw[i] < h)[0]) for i in range(n)]
+    assert sum(map(len, found)) > n
 
 
 def test_the_threads_slab_flat_water_in_y_and_a_tall_column_in_z():
