@@ -11,6 +11,7 @@ the largest density difference and whether the neighbour counts agree, then five
 (fastest of five calls a round).
 """
 import math
+import sys
 import time
 
 import numba
@@ -122,6 +123,9 @@ def run(sim, label):
     sim.update_neighbours()
     if g.reach != 1:
         print("reach", g.reach, "skip"); return
+    if not hasattr(w, "grid"):
+        sys.exit("the walls' cell table this script walks went with the half-cell tables (f2e86af, "
+                 "docs/speed.md, Twenty-second session): run it on 6039eff")
     def engine():
         nl.density(a["position"], a["mass"], n, g, w, sim.support, sim.kernel, a["density"])
     nbr = nl.nbr.copy(); cnt = nl.count.copy(); wnbr = nl.wall_nbr.copy(); wcnt = nl.wall_count.copy(); out = np.zeros(n)

@@ -24,6 +24,9 @@ run of each compiles, and is not counted). Prints each run's lines that hold res
 - ``patches/signed_indices.patch``: the neighbour indices that the pair loops read from memory index
   signed again (numba's negative-index wraparound before each load), the twenty-first session's
   ``kernels.slot`` undone: its "before".
+- ``patches/row_walls.patch``: the density pass tests the walls in the grid's rows of cells around a
+  particle again (each row cut at the reach left in x), instead of its half cell's walls
+  (``boundary.half_cell_tables``): the twenty-second session's change, undone.
 - ``patches/peers_closing_speeds.patch``: ``fountain_bench peers`` runs our DFSPH with ``time.step_speed:
   closing`` (nineteenth session; fewer, dearer steps, and the mean compression near the issue's 0.05 %).
 """
