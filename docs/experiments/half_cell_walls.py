@@ -7,12 +7,13 @@
 The pass before (``fountain_sim/sph/density.py`` at ``--before``, default 6039eff, whose wall
 candidates were the walls in the grid's rows of cells around the particle, each row cut at the reach
 left in x) is taken from git, imported beside the real module, and called with the walls' own cell
-table (``boundary.wall_grid``, which the engine keeps only while it builds the tables). The pass as it is now tests the walls of the particle's half cell
-(``boundary.half_cell_tables``). Both run in turn on the same state, six rounds of each; the script
-prints every round's ms per pass and the fastest, whether the fluid and wall lists are the same (they
-come in the same order) and the largest relative difference of the densities (the wall terms are now
-summed after the fluid ones instead of row by row, so the last bits may differ), and how many wall
-candidates a particle with walls tested in each (counted in Python on a sample of the particles).
+table (``boundary.wall_grid``, which the engine keeps only while it builds the tables). The pass as
+it is now tests the walls of the particle's half cell (``boundary.half_cell_tables``). Both run in
+turn on the same state, six rounds of each; the script prints every round's ms per pass and the
+fastest, whether the fluid and wall lists are the same (they come in the same order), the largest
+relative difference of the densities (the wall terms are now summed after the fluid ones instead of
+row by row, so the last bits may differ), and how many wall candidates a particle with walls tested
+in each (counted in Python on a sample of the particles).
 """
 from __future__ import annotations
 

@@ -159,7 +159,7 @@ def half_cell(c, upper, lo, cell, first, last, margin):
 def _half_cell_walls(bpos, bspan, dims, lo, cell, reach, pad, h2, cx, cy, cz, half, out, at):
     """The wall rows within sqrt(h2) of half-cell ``half`` (bit 0 x, 1 y, 2 z: the upper half) of cell
     (cx, cy, cz), in ascending order, written to out[at:] when out is large enough; returns how many."""
-    margin = 1e-6 * cell
+    margin = 1e-6 * cell  # a point binned by floor((x - lo) / cell) may lie a rounding error outside its cell
     x0, x1 = half_cell(cx, half & 1, lo[0], cell, pad, dims[0] - 1 - pad, margin)
     y0, y1 = half_cell(cy, (half >> 1) & 1, lo[1], cell, 0, dims[1] - 1, margin)
     z0, z1 = half_cell(cz, (half >> 2) & 1, lo[2], cell, 0, dims[2] - 1, margin)
@@ -191,9 +191,10 @@ def half_cell_tables(bpos, bspan, dims, lo, cell, reach, pad, h):
     its eight half cells (halved on each axis), for the density pass: ``first[c]`` is the row of cell
     c's first half cell in ``spans`` (eight rows, half-cell index 4 z + 2 y + x with 1 for an upper
     half), or -1 when no wall lies within reach of the cell; ``spans[q]`` is the range of half cell
-    q's wall rows in ``rows``, ascending. A half cell holds about 2.5 x the wall neighbours of a point
-    in it (the half cell grown by h, against a ball of h), where the rows of the grid's cells around a
-    point held about 6 x (the fountain's basin water: 44 wall candidates for 7.3 neighbours)."""
+    q's wall rows in ``rows``, ascending. On the fountain's basin water a half cell holds about 4 x the
+    wall neighbours of a point in it (25 candidates for 6.5), where the rows of the grid's cells around
+    the point, each cut at the reach left in x, held about 8 x (55; ``docs/experiments/half_cell_walls.py``).
+    Built once per scene in O(cells + entries); each wall particle is listed in about 75 half cells."""
     plane = dims[0] * dims[1]
     first = np.full(plane * dims[2], -1, dtype=np.int32)
     cells = 0

@@ -135,8 +135,8 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
                 z0 = (2 * (pair_first + pair) + phase) * layers
                 z1 = min(z0 + layers, dims[2])
                 _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bfirst,
-                            bspans, brows, nbr, nbr_count, wnbr, wnbr_count, out, first_at_or_after(cell, n, z0 * plane),
-                            first_at_or_after(cell, n, z1 * plane))
+                            bspans, brows, nbr, nbr_count, wnbr, wnbr_count, out,
+                            first_at_or_after(cell, n, z0 * plane), first_at_or_after(cell, n, z1 * plane))
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -319,9 +319,8 @@ class NeighbourLists:
         while True:
             _density_and_lists(pos, mass, n, grid.cell, grid.span, grid.dims, grid.lo, grid.cell_size,
                                grid.reach, h, kind, walls.position, walls.psi, walls.first, walls.spans,
-                               walls.rows, thickness,
-                               workers, axis, self._starts, self.nbr, self.count, self.wall_nbr, self.wall_count,
-                               out)
+                               walls.rows, thickness, workers, axis, self._starts, self.nbr, self.count,
+                               self.wall_nbr, self.wall_count, out)
             self.fullest = int(self.count[:n].max()) if n else 0
             self.fullest_wall = int(self.wall_count[:n].max()) if n else 0
             if self.fullest <= self.width and self.fullest_wall <= self.wall_width:
