@@ -30,7 +30,7 @@ import numba
 import numpy as np
 
 import fountain_sim.sph.density as real
-from states import fountain, peer_at
+from states import fountain, peer_at, slab_layout
 
 SOURCE = Path(real.__file__).read_text()
 
@@ -140,11 +140,7 @@ def main() -> None:
     sim = peer_at(args.at) if args.case == "peer" else fountain()
     sim.update_neighbours()
     nl, a, n, g, w = sim.neighbours, sim.pool.arrays, sim.pool.n, sim.grid, sim.walls
-    workers = numba.get_num_threads()
-    layers = int(g.dims[2]) if workers == 1 else g.reach
-    rows = 2 * g.reach
-    axis = real.SLABS_Z if workers == 1 else real._slab_plan(g.cell, n, g.dims, layers, rows, workers, nl._starts)
-    thick = rows if axis == real.SLABS_Y else layers
+    thick, workers, axis = slab_layout(sim)
     out = np.zeros(a["density"].shape[0])
     repeat = 30 if args.case == "peer" else 2000
     print(f"{args.case}: {n} particles, reach {g.reach}, {args.threads} thread(s); ms per density pass, "

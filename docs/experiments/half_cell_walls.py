@@ -31,7 +31,7 @@ import numpy as np
 import fountain_sim.sph.density as real
 from fountain_sim.sph.boundary import wall_grid
 from fountain_sim.sph.grid import row_span
-from states import fountain, peer_at
+from states import fountain, peer_at, slab_layout
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -103,11 +103,7 @@ def main() -> None:
     sim = peer_at(args.at) if args.case == "peer" else fountain()
     sim.update_neighbours()
     nl, a, n, g, w = sim.neighbours, sim.pool.arrays, sim.pool.n, sim.grid, sim.walls
-    workers = numba.get_num_threads()
-    layers = int(g.dims[2]) if workers == 1 else g.reach
-    rows = 2 * g.reach
-    axis = real.SLABS_Z if workers == 1 else real._slab_plan(g.cell, n, g.dims, layers, rows, workers, nl._starts)
-    thick = rows if axis == real.SLABS_Y else layers
+    thick, workers, axis = slab_layout(sim)
     out = np.zeros(a["density"].shape[0])
     repeat = 30 if args.case == "peer" else 2000
     common = (a["position"], a["mass"], n, g.cell, g.span, g.dims, g.lo, g.cell_size, g.reach, sim.support, sim.kernel,
