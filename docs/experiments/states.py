@@ -44,13 +44,4 @@ def fountain():
 def slab_layout(sim) -> tuple[int, int, int]:
     """(thickness, workers, axis) of the density pass's slabs on ``sim``'s sorted state, as
     ``NeighbourLists.density`` chooses them, for a script that calls ``_density_and_lists`` itself."""
-    import numba
-
-    from fountain_sim.sph.density import SLABS_Y, SLABS_Z, _slab_plan
-
-    g, n, nl = sim.grid, sim.pool.n, sim.neighbours
-    workers = numba.get_num_threads()
-    layers = int(g.dims[2]) if workers == 1 else g.reach
-    rows = 2 * g.reach
-    axis = SLABS_Z if workers == 1 else _slab_plan(g.cell, n, g.dims, layers, rows, workers, nl._starts)
-    return (rows if axis == SLABS_Y else layers), workers, axis
+    return sim.neighbours.slab_layout(sim.grid, sim.pool.n)

@@ -294,14 +294,9 @@ class NeighbourLists:
         self.wall_nbr = np.zeros((self.capacity, self.wall_width), dtype=np.int32)
         self.wall_count = np.zeros(self.capacity, dtype=np.int32)
 
-    def density(self, pos, mass, n, grid, walls, h, kind, out, layers: int | None = None,
-                axis: int | None = None) -> None:
-        """Summation density into out[:n] and the lists, widening them (rarely) when a particle has more
-        neighbours than fit. ``layers``: cell layers (or rows) per thread's slab (default: one slab for
-        one thread; for more, z slabs of ``reach`` layers or y slabs of 2 ``reach`` rows: thinner y
-        slabs took 8 % longer on the fountain, 3 % on the peer dam break); ``axis``: SLABS_Z or
-        SLABS_Y (default: one slab in z for one thread, else ``_slab_plan``'s choice)."""
-        self.reserve(n)
+    def slab_layout(self, grid, n: int, layers: int | None = None, axis: int | None = None) -> tuple[int, int, int]:
+        """(thickness, workers, axis) of the density pass's slabs for ``grid``'s first n sorted particles
+        (``density``'s ``layers`` and ``axis``; also fills the layers' starts that y slabs need)."""
         workers = numba.get_num_threads()
         if layers is None:
             layers = int(grid.dims[2]) if workers == 1 else grid.reach
@@ -315,7 +310,17 @@ class NeighbourLists:
             axis = planned if axis is None else axis
         elif axis is None:
             axis = SLABS_Z
-        thickness = rows if axis == SLABS_Y else layers
+        return (rows if axis == SLABS_Y else layers), workers, axis
+
+    def density(self, pos, mass, n, grid, walls, h, kind, out, layers: int | None = None,
+                axis: int | None = None) -> None:
+        """Summation density into out[:n] and the lists, widening them (rarely) when a particle has more
+        neighbours than fit. ``layers``: cell layers (or rows) per thread's slab (default: one slab for
+        one thread; for more, z slabs of ``reach`` layers or y slabs of 2 ``reach`` rows: thinner y
+        slabs took 8 % longer on the fountain, 3 % on the peer dam break); ``axis``: SLABS_Z or
+        SLABS_Y (default: one slab in z for one thread, else ``_slab_plan``'s choice)."""
+        self.reserve(n)
+        thickness, workers, axis = self.slab_layout(grid, n, layers, axis)
         while True:
             _density_and_lists(pos, mass, n, grid.cell, grid.span, grid.dims, grid.lo, grid.cell_size,
                                grid.reach, h, kind, walls.position, walls.psi, walls.first, walls.spans,
