@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit, prange
 
 from .grid import first_at_or_after, row_span, slab_gap
-from .kernels import FASTMATH, kernel_w, slot
+from .kernels import FASTMATH, LIGHT_PARALLEL_MIN, kernel_w, slot
 
 #: candidates a row is tested in at once (the buffer of _slab_pairs; a longer row takes several)
 ROW_CHUNK = 64
@@ -100,9 +100,14 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
     flat, as in the fountain's basin (``_slab_plan`` chooses).
     """
     self_w = kernel_w(0.0, h, kind)
-    for i in prange(n):
-        nbr_count[i] = 0
-        out[i] = mass[i] * self_w
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            nbr_count[i] = 0
+            out[i] = mass[i] * self_w
+    else:
+        for i in prange(n):
+            nbr_count[i] = 0
+            out[i] = mass[i] * self_w
     if n == 0:
         return
     plane = dims[0] * dims[1]

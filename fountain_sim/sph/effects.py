@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from numba import njit, prange
 
 from ..settings import Setting
-from .kernels import FASTMATH, kernel_grad_factor, slot, viscosity_laplacian
+from .kernels import FASTMATH, LIGHT_PARALLEL_MIN, kernel_grad_factor, slot, viscosity_laplacian
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulation import Simulation
@@ -234,13 +234,22 @@ class ArtificialViscosity(Effect):
 # ------------------------------------------------------------------------------------------ floor
 @njit(cache=True, parallel=True)
 def _floor(pos, vel, n, height, restitution, friction):
-    for i in prange(n):
-        if pos[i, 2] < height:
-            pos[i, 2] = height
-            if vel[i, 2] < 0.0:
-                vel[i, 2] = -restitution * vel[i, 2]
-                vel[i, 0] *= 1.0 - friction
-                vel[i, 1] *= 1.0 - friction
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            _floor_row(pos, vel, i, height, restitution, friction)
+    else:
+        for i in prange(n):
+            _floor_row(pos, vel, i, height, restitution, friction)
+
+
+@njit(cache=True, inline="always")
+def _floor_row(pos, vel, i, height, restitution, friction):
+    if pos[i, 2] < height:
+        pos[i, 2] = height
+        if vel[i, 2] < 0.0:
+            vel[i, 2] = -restitution * vel[i, 2]
+            vel[i, 0] *= 1.0 - friction
+            vel[i, 1] *= 1.0 - friction
 
 
 class Floor(Effect):

@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .kernels import slot
+from .kernels import LIGHT_PARALLEL_MIN, slot
 
 
 @njit(cache=True, inline="always")
@@ -82,9 +82,18 @@ def slab_gap(coord, c, lo, cell, count):
 
 @njit(cache=True, parallel=True)
 def _assign_cells(pos, n, lo, inv_cell, dims, pad, cell):
-    for i in prange(n):
-        cx, cy, cz = cell_of_point(pos[i, 0], pos[i, 1], pos[i, 2], lo, inv_cell, dims, pad)
-        cell[i] = cx + dims[0] * (cy + dims[1] * cz)
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            _assign_cell(pos, i, lo, inv_cell, dims, pad, cell)
+    else:
+        for i in prange(n):
+            _assign_cell(pos, i, lo, inv_cell, dims, pad, cell)
+
+
+@njit(cache=True, inline="always")
+def _assign_cell(pos, i, lo, inv_cell, dims, pad, cell):
+    cx, cy, cz = cell_of_point(pos[i, 0], pos[i, 1], pos[i, 2], lo, inv_cell, dims, pad)
+    cell[i] = cx + dims[0] * (cy + dims[1] * cz)
 
 
 @njit(cache=True)
@@ -137,23 +146,33 @@ INSERTION_SORT_MAX = 32
 def _order_cells_by_x(pos, m, starts, order):
     """Within each of the m occupied cells, put ``order`` in ascending x of its points, stably: an
     insertion sort (the caller keeps last step's order, so a cell is nearly in order already), a merge
-    sort for a cell of more than INSERTION_SORT_MAX points."""
-    for k in prange(m):
-        if starts[k + 1] - starts[k] > INSERTION_SORT_MAX:
-            members = order[starts[k]:starts[k + 1]].copy()
-            xs = np.empty(members.size)
-            for a in range(members.size):
-                xs[a] = pos[members[a], 0]
-            order[starts[k]:starts[k + 1]] = members[np.argsort(xs, kind="mergesort")]
-            continue
-        for a in range(starts[k] + 1, starts[k + 1]):
-            o = order[a]
-            x = pos[slot(o), 0]
-            b = a - 1
-            while b >= starts[k] and pos[slot(order[b]), 0] > x:
-                order[b + 1] = order[b]
-                b -= 1
-            order[b + 1] = o
+    sort for a cell of more than INSERTION_SORT_MAX points. Serial below ``kernels.LIGHT_PARALLEL_MIN``
+    points."""
+    if starts[m] < LIGHT_PARALLEL_MIN:
+        for k in range(m):
+            _order_cell_by_x(pos, k, starts, order)
+    else:
+        for k in prange(m):
+            _order_cell_by_x(pos, k, starts, order)
+
+
+@njit(cache=True, inline="always")
+def _order_cell_by_x(pos, k, starts, order):
+    if starts[k + 1] - starts[k] > INSERTION_SORT_MAX:
+        members = order[starts[k]:starts[k + 1]].copy()
+        xs = np.empty(members.size)
+        for a in range(members.size):
+            xs[a] = pos[members[a], 0]
+        order[starts[k]:starts[k + 1]] = members[np.argsort(xs, kind="mergesort")]
+        return
+    for a in range(starts[k] + 1, starts[k + 1]):
+        o = order[a]
+        x = pos[slot(o), 0]
+        b = a - 1
+        while b >= starts[k] and pos[slot(order[b]), 0] > x:
+            order[b + 1] = order[b]
+            b -= 1
+        order[b + 1] = o
 
 
 def choose_reach(lo, hi, support: float, particles: int) -> int:

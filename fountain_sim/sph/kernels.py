@@ -30,6 +30,15 @@ def slot(j):
     return np.uint64(j)
 
 
+#: the fewest elements a light loop (a few loads and stores per particle: the integration, the
+#: boundaries' clamps, the reorder's gathers, the solves' set-up) runs in parallel for; below it its
+#: kernel takes a serial branch. On numba's TBB layer a parallel loop costs 4-8 us at 1 thread and
+#: 7-13 us at 2 against 1.2-2 us for the same loop run serially at 2,000 particles, and a step runs
+#: about fifteen such loops; at 20,000 the serial loop still took 24 us against 38 (2 threads), at
+#: 200,000 273 against 221 (docs/speed.md, *Twenty-third session*). 8,000 is where the grid stage,
+#: all light loops, became faster on 2 threads than on 1 (``simulation``'s grid on TBB).
+LIGHT_PARALLEL_MIN = 8000
+
 CUBIC = 0
 WENDLAND = 1
 KERNELS = {"cubic": CUBIC, "wendland": WENDLAND}

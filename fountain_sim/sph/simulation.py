@@ -25,7 +25,7 @@ from .effects import EFFECTS
 from .emitters import FountainEmitter
 from .guard import StepGuard
 from .grid import UniformGrid, choose_reach
-from .kernels import FASTMATH, KERNELS, lattice_density_sum, slot
+from .kernels import FASTMATH, KERNELS, LIGHT_PARALLEL_MIN, lattice_density_sum, slot
 from .scene import Scene, SceneError
 from .solvers import SOLVERS
 from .state import BLOCK, ParticleState
@@ -42,11 +42,6 @@ FORCE_FACTOR = 0.25
 #: threads took the same (0.83 / 0.85 ms at 32,768, 2.61 / 2.57 at 97,336).
 GRID_PARALLEL_MIN = 75000
 
-#: the same on TBB, whose workers join a loop within about 10 us: the stage alone, 1 / 2 threads, on a sorted
-#: state (2026-12-14, the fountain after one lifetime and the peer case rescaled): 1,840 particles
-#: 0.069 / 0.105 ms, 3,296 0.096 / 0.140, 4,096 0.104 / 0.133, but 10,648 0.248 / 0.220 and 32,768
-#: 0.80 / 0.59.
-GRID_PARALLEL_MIN_TBB = 8000
 
 #: the fewest particles whose step runs on more than one thread on numba's TBB layer (on OpenMP: the
 #: solver's ``parallel_min_particles``). Measured 2026-12-14, 2 threads against 1 on TBB, ms per step:
@@ -93,14 +88,24 @@ def numba_threads(count: int | None):
         numba.set_num_threads(most)
 
 
+@njit(cache=True, inline="always")
+def _euler_row(pos, vel, acc, age, i, dt):
+    for a in range(3):
+        vel[i, a] += dt * acc[i, a]
+        pos[i, a] += dt * vel[i, a]
+    age[i] += dt
+
+
 @njit(cache=True, parallel=True)
 def _symplectic_euler(pos, vel, acc, age, n, dt):
-    """v(t+dt) = v + dt a; x(t+dt) = x + dt v(t+dt): the report's Fig. 8."""
-    for i in prange(n):
-        for a in range(3):
-            vel[i, a] += dt * acc[i, a]
-            pos[i, a] += dt * vel[i, a]
-        age[i] += dt
+    """v(t+dt) = v + dt a; x(t+dt) = x + dt v(t+dt): the report's Fig. 8 (serial below
+    ``kernels.LIGHT_PARALLEL_MIN`` particles, as every light loop)."""
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            _euler_row(pos, vel, acc, age, i, dt)
+    else:
+        for i in prange(n):
+            _euler_row(pos, vel, acc, age, i, dt)
 
 
 @njit(cache=True, parallel=True)
@@ -108,17 +113,33 @@ def _max_norms(v, a, n, count, wall_count, split):
     """(max |v_i| over particles with a fluid or wall neighbour, max |v_i| over those without, max_i |a_i|)
     over the first n rows, in one parallel loop; ``split`` False: every particle counts as having one
     (``count``, ``wall_count``: this step's neighbour counts, read only when ``split``)."""
-    mv = 0.0
-    mi = 0.0
-    ma = 0.0
+    if n < LIGHT_PARALLEL_MIN:
+        mv = 0.0
+        mi = 0.0
+        ma = 0.0
+        for i in range(n):
+            s, free, acc2 = _norms_row(v, a, i, count, wall_count, split)
+            mi = max(mi, s if free else 0.0)
+            mv = max(mv, 0.0 if free else s)
+            ma = max(ma, acc2)
+        return math.sqrt(mv), math.sqrt(mi), math.sqrt(ma)
+    pv = 0.0
+    pi = 0.0
+    pa = 0.0
     for i in prange(n):
-        s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
-        if split and count[i] == 0 and wall_count[i] == 0:
-            mi = max(mi, s)
-        else:
-            mv = max(mv, s)
-        ma = max(ma, a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2])
-    return math.sqrt(mv), math.sqrt(mi), math.sqrt(ma)
+        s, free, acc2 = _norms_row(v, a, i, count, wall_count, split)
+        pi = max(pi, s if free else 0.0)
+        pv = max(pv, 0.0 if free else s)
+        pa = max(pa, acc2)
+    return math.sqrt(pv), math.sqrt(pi), math.sqrt(pa)
+
+
+@njit(cache=True, inline="always")
+def _norms_row(v, a, i, count, wall_count, split):
+    """(|v_i|^2, whether particle i has no fluid or wall neighbour, |a_i|^2) for ``_max_norms``."""
+    free = split and count[i] == 0 and wall_count[i] == 0
+    return (v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2], free,
+            a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2])
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -154,10 +175,19 @@ def _closing_speed(pos, vel, n, nbr, count, bpos, wnbr, wall_count):
 @njit(cache=True, parallel=True)
 def _fill3(a, n, x, y, z):
     """a[:n] = (x, y, z)."""
-    for i in prange(n):
-        a[i, 0] = x
-        a[i, 1] = y
-        a[i, 2] = z
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            _set3(a, i, x, y, z)
+    else:
+        for i in prange(n):
+            _set3(a, i, x, y, z)
+
+
+@njit(cache=True, inline="always")
+def _set3(a, i, x, y, z):
+    a[i, 0] = x
+    a[i, 1] = y
+    a[i, 2] = z
 
 
 class _Timed:
@@ -325,7 +355,8 @@ class Simulation:
         """Sort particles by grid cell and reorder every particle array into that order."""
         if not self.uses_grid:
             return
-        few = self.pool.n < (GRID_PARALLEL_MIN if wakeups_are_slow() else GRID_PARALLEL_MIN_TBB)
+        # on TBB the grid's loops, all light, go serial by themselves (kernels.LIGHT_PARALLEL_MIN)
+        few = wakeups_are_slow() and self.pool.n < GRID_PARALLEL_MIN
         with self.timed("grid"), numba_threads(1 if few else None):
             order = self.grid.sort(self.pool.arrays["position"], self.pool.n)
             self.pool.reorder(order)

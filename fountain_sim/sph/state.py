@@ -21,7 +21,7 @@ from collections import deque
 import numpy as np
 from numba import njit, prange
 
-from .kernels import slot
+from .kernels import LIGHT_PARALLEL_MIN, slot
 
 #: kind of a particle: part of an initial fluid block, or launched by an emitter (only those age out).
 BLOCK = 0
@@ -30,16 +30,28 @@ EMITTED = 1
 
 @njit(cache=True, parallel=True)
 def _gather_2d(src, order, n, dst):
-    for k in prange(n):
-        i = slot(order[k])
-        for a in range(src.shape[1]):
-            dst[k, a] = src[i, a]
+    if n < LIGHT_PARALLEL_MIN:
+        for k in range(n):
+            _gather_row(src, slot(order[k]), k, dst)
+    else:
+        for k in prange(n):
+            _gather_row(src, slot(order[k]), k, dst)
+
+
+@njit(cache=True, inline="always")
+def _gather_row(src, i, k, dst):
+    for a in range(src.shape[1]):
+        dst[k, a] = src[i, a]
 
 
 @njit(cache=True, parallel=True)
 def _gather_1d(src, order, n, dst):
-    for k in prange(n):
-        dst[k] = src[slot(order[k])]
+    if n < LIGHT_PARALLEL_MIN:
+        for k in range(n):
+            dst[k] = src[slot(order[k])]
+    else:
+        for k in prange(n):
+            dst[k] = src[slot(order[k])]
 
 
 @njit(cache=True, inline="always")
@@ -62,9 +74,13 @@ def _copy_row(i, k, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, by
 def _gather_groups(order, n, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst):
     """dst[k] = src[order[k]] for every field of the four groups at once (``_copy_row``): one parallel
     launch per reorder instead of one per field (the 1,928-particle fountain's reorder 56-58 -> 37-38 us
-    a step at 2 threads; docs/speed.md, seventeenth session)."""
-    for k in prange(n):
-        _copy_row(slot(order[k]), k, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst)
+    a step at 2 threads; docs/speed.md, seventeenth session). Serial below ``kernels.LIGHT_PARALLEL_MIN`` rows."""
+    if n < LIGHT_PARALLEL_MIN:
+        for k in range(n):
+            _copy_row(slot(order[k]), k, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst)
+    else:
+        for k in prange(n):
+            _copy_row(slot(order[k]), k, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst)
 
 
 @njit(cache=True)

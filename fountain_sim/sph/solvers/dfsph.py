@@ -86,7 +86,7 @@ from numba import njit, prange
 
 from ...settings import Setting
 from ..effects import Viscosity, viscosity_from_rows
-from ..kernels import FASTMATH, slot
+from ..kernels import FASTMATH, LIGHT_PARALLEL_MIN, slot
 from ..pairs import DEFAULT_ENTRIES, ENTRY_TYPES, PairCache
 from .base import PressureSolver
 
@@ -106,12 +106,21 @@ RESIDUAL_BLOCKS = 256
 def dfsph_factors(n, fluid_sum, fluid_sq, wall_sum, out):
     """out_i = 1 / D_i [m^2] (0 for a particle without neighbours): the 2017 paper's alpha_i / rho_i,
     from the per-particle sums of the step's ``PairCache``."""
-    for i in prange(n):
-        gx, gy, gz = fluid_sum[i, 0], fluid_sum[i, 1], fluid_sum[i, 2]
-        wx, wy, wz = wall_sum[i, 0], wall_sum[i, 1], wall_sum[i, 2]
-        sx, sy, sz = gx + WALL_MIRROR * wx, gy + WALL_MIRROR * wy, gz + WALL_MIRROR * wz
-        total = sx * sx + sy * sy + sz * sz + fluid_sq[i]
-        out[i] = 1.0 / total if total > 0.0 else 0.0
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            _factor_row(i, fluid_sum, fluid_sq, wall_sum, out)
+    else:
+        for i in prange(n):
+            _factor_row(i, fluid_sum, fluid_sq, wall_sum, out)
+
+
+@njit(cache=True, inline="always")
+def _factor_row(i, fluid_sum, fluid_sq, wall_sum, out):
+    gx, gy, gz = fluid_sum[i, 0], fluid_sum[i, 1], fluid_sum[i, 2]
+    wx, wy, wz = wall_sum[i, 0], wall_sum[i, 1], wall_sum[i, 2]
+    sx, sy, sz = gx + WALL_MIRROR * wx, gy + WALL_MIRROR * wy, gz + WALL_MIRROR * wz
+    total = sx * sx + sy * sy + sz * sz + fluid_sq[i]
+    out[i] = 1.0 / total if total > 0.0 else 0.0
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -394,9 +403,18 @@ def dfsph_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wnbr_cou
 @njit(cache=True, parallel=True)
 def _predict(vel, acc, n, dt, out):
     """out = v + dt a: the velocity after the non-pressure effects."""
-    for i in prange(n):
-        for a in range(3):
-            out[i, a] = vel[i, a] + dt * acc[i, a]
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            _predict_row(vel, acc, i, dt, out)
+    else:
+        for i in prange(n):
+            _predict_row(vel, acc, i, dt, out)
+
+
+@njit(cache=True, inline="always")
+def _predict_row(vel, acc, i, dt, out):
+    for a in range(3):
+        out[i, a] = vel[i, a] + dt * acc[i, a]
 
 
 @njit(cache=True, parallel=True)
@@ -404,18 +422,31 @@ def _finish(vel, vstar, n, dt, acc, ksum, density, rho0, kappa, pressure):
     """a = (v* - v) / dt, so the engine's integration lands on the corrected velocity; kappa = k / dt^2
     [m^2/s^2] for the warm start; p = kappa rho^2 / rho0 [Pa]."""
     inv_dt = 1.0 / dt
-    for i in prange(n):
-        for a in range(3):
-            acc[i, a] = (vstar[i, a] - vel[i, a]) * inv_dt
-        kappa[i] = ksum[i] * inv_dt * inv_dt
-        pressure[i] = kappa[i] * density[i] * density[i] / rho0
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            _finish_row(vel, vstar, i, inv_dt, acc, ksum, density, rho0, kappa, pressure)
+    else:
+        for i in prange(n):
+            _finish_row(vel, vstar, i, inv_dt, acc, ksum, density, rho0, kappa, pressure)
+
+
+@njit(cache=True, inline="always")
+def _finish_row(vel, vstar, i, inv_dt, acc, ksum, density, rho0, kappa, pressure):
+    for a in range(3):
+        acc[i, a] = (vstar[i, a] - vel[i, a]) * inv_dt
+    kappa[i] = ksum[i] * inv_dt * inv_dt
+    pressure[i] = kappa[i] * density[i] * density[i] / rho0
 
 
 @njit(cache=True, parallel=True)
 def _warm(previous, n, fraction, out):
     """out_i = fraction * previous_i."""
-    for i in prange(n):
-        out[i] = fraction * previous[i]
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            out[i] = fraction * previous[i]
+    else:
+        for i in prange(n):
+            out[i] = fraction * previous[i]
 
 
 @njit(cache=True)

@@ -10,7 +10,7 @@ from numba import njit, prange
 
 from ...settings import Setting
 from ..effects import Viscosity, viscosity_weight
-from ..kernels import FASTMATH, kernel_grad_factor, slot
+from ..kernels import FASTMATH, LIGHT_PARALLEL_MIN, kernel_grad_factor, slot
 from .base import PressureSolver
 
 TAIT_EXPONENT = 7.0
@@ -29,16 +29,25 @@ def equation_of_state(density, n, rest_density, stiffness, tait, clamp_negative,
     ``scaled`` gets p / rho^2, the per-particle factor of the pressure force (computed here, in the
     same pass, rather than in a loop of its own: each parallel loop costs a wake-up of the workers).
     """
-    for i in prange(n):
-        ratio = density[i] / rest_density
-        if tait:
-            p = stiffness * (ratio ** TAIT_EXPONENT - 1.0)
-        else:
-            p = stiffness * (ratio - 1.0)
-        if clamp_negative and p < 0.0:
-            p = 0.0
-        out[i] = p
-        scaled[i] = p / (density[i] * density[i])
+    if n < LIGHT_PARALLEL_MIN:
+        for i in range(n):
+            _state_row(density, i, rest_density, stiffness, tait, clamp_negative, out, scaled)
+    else:
+        for i in prange(n):
+            _state_row(density, i, rest_density, stiffness, tait, clamp_negative, out, scaled)
+
+
+@njit(cache=True, inline="always")
+def _state_row(density, i, rest_density, stiffness, tait, clamp_negative, out, scaled):
+    ratio = density[i] / rest_density
+    if tait:
+        p = stiffness * (ratio ** TAIT_EXPONENT - 1.0)
+    else:
+        p = stiffness * (ratio - 1.0)
+    if clamp_negative and p < 0.0:
+        p = 0.0
+    out[i] = p
+    scaled[i] = p / (density[i] * density[i])
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
