@@ -343,79 +343,65 @@ def collide(pos, vel, n, dt, planes, cylinders, pressure, gap):
     the gap 4.2 m/s; a/32: 16 m/s, out of the domain). The count then includes a film sliding on a wall
     at the gap (a/12, 0.7 s: 157k instead of 27k corrections).
     """
-    if n < LIGHT_PARALLEL_MIN:
-        count = 0
-        for i in range(n):
-            count += _collide_row(pos, vel, i, dt, planes, cylinders, pressure, gap)
-        return count
-    total = 0
-    for i in prange(n):
-        total += _collide_row(pos, vel, i, dt, planes, cylinders, pressure, gap)
-    return total
-
-
-@njit(cache=True)
-def _collide_row(pos, vel, i, dt, planes, cylinders, pressure, gap):
-    """``collide`` for particle i; returns its corrections. A call, not inlined: numba's parallel
-    pass fails on this body inlined into a prange ("unexpected cycle in lookup()")."""
     count = 0
     eps = 1e-6
-    g = gap if pressure[i] <= 0.0 else 0.0
-    stop = max(g, eps)
-    # faces are widened by this step's travel, so a particle crossing an edge or a corner of two
-    # faces (where it may cross each plane just beside the other face) is caught by one of them
-    margin = dt * math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2) + 1e-9
-    for k in range(planes.shape[0]):
-        axis = int(planes[k, 0])
-        off = planes[k, 1]
-        new = pos[i, axis] - off
-        old = new - dt * vel[i, axis]
-        side = 1.0 if old >= 0.0 else -1.0
-        d_old = side * old
-        d_new = side * new
-        if not (d_new < 0.0 <= d_old or d_new < g <= d_old):
-            continue
-        f = (d_old - min(g, d_old)) / (d_old - d_new)  # fraction of the step at which it crossed
-        inside = False
-        if planes[k, 2] == 0.0:
-            u = 1 if axis == 0 else 0
-            v = 1 if axis == 2 else 2
-            pu = pos[i, u] - dt * vel[i, u] * (1.0 - f)
-            pv = pos[i, v] - dt * vel[i, v] * (1.0 - f)
-            inside = planes[k, 3] - margin <= pu <= planes[k, 4] + margin and \
-                planes[k, 5] - margin <= pv <= planes[k, 6] + margin
-        else:
-            px = pos[i, 0] - dt * vel[i, 0] * (1.0 - f) - planes[k, 3]
-            py = pos[i, 1] - dt * vel[i, 1] * (1.0 - f) - planes[k, 4]
-            rr = planes[k, 5] + margin
-            inside = px * px + py * py <= rr * rr
-        if inside:
-            pos[i, axis] = off + side * stop
-            vel[i, axis] = 0.0
+    for i in prange(n):
+        g = gap if pressure[i] <= 0.0 else 0.0
+        stop = max(g, eps)
+        # faces are widened by this step's travel, so a particle crossing an edge or a corner of two
+        # faces (where it may cross each plane just beside the other face) is caught by one of them
+        margin = dt * math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2) + 1e-9
+        for k in range(planes.shape[0]):
+            axis = int(planes[k, 0])
+            off = planes[k, 1]
+            new = pos[i, axis] - off
+            old = new - dt * vel[i, axis]
+            side = 1.0 if old >= 0.0 else -1.0
+            d_old = side * old
+            d_new = side * new
+            if not (d_new < 0.0 <= d_old or d_new < g <= d_old):
+                continue
+            f = (d_old - min(g, d_old)) / (d_old - d_new)  # fraction of the step at which it crossed
+            inside = False
+            if planes[k, 2] == 0.0:
+                u = 1 if axis == 0 else 0
+                v = 1 if axis == 2 else 2
+                pu = pos[i, u] - dt * vel[i, u] * (1.0 - f)
+                pv = pos[i, v] - dt * vel[i, v] * (1.0 - f)
+                inside = planes[k, 3] - margin <= pu <= planes[k, 4] + margin and \
+                    planes[k, 5] - margin <= pv <= planes[k, 6] + margin
+            else:
+                px = pos[i, 0] - dt * vel[i, 0] * (1.0 - f) - planes[k, 3]
+                py = pos[i, 1] - dt * vel[i, 1] * (1.0 - f) - planes[k, 4]
+                rr = planes[k, 5] + margin
+                inside = px * px + py * py <= rr * rr
+            if inside:
+                pos[i, axis] = off + side * stop
+                vel[i, axis] = 0.0
+                count += 1
+        for k in range(cylinders.shape[0]):
+            z = pos[i, 2]
+            if z < cylinders[k, 3] - margin or z > cylinders[k, 4] + margin:
+                continue
+            r = cylinders[k, 2]
+            dx = pos[i, 0] - cylinders[k, 0]
+            dy = pos[i, 1] - cylinders[k, 1]
+            ox = dx - dt * vel[i, 0]
+            oy = dy - dt * vel[i, 1]
+            rn = math.sqrt(dx * dx + dy * dy)
+            ro = math.sqrt(ox * ox + oy * oy)
+            side = 1.0 if ro >= r else -1.0
+            d_old = side * (ro - r)
+            d_new = side * (rn - r)
+            if not (d_new < 0.0 <= d_old or d_new < g <= d_old) or rn == 0.0:
+                continue
+            target = r + side * min(stop, r if side < 0.0 else stop)
+            nx = dx / rn
+            ny = dy / rn
+            pos[i, 0] = cylinders[k, 0] + nx * target
+            pos[i, 1] = cylinders[k, 1] + ny * target
+            vn = vel[i, 0] * nx + vel[i, 1] * ny
+            vel[i, 0] -= vn * nx
+            vel[i, 1] -= vn * ny
             count += 1
-    for k in range(cylinders.shape[0]):
-        z = pos[i, 2]
-        if z < cylinders[k, 3] - margin or z > cylinders[k, 4] + margin:
-            continue
-        r = cylinders[k, 2]
-        dx = pos[i, 0] - cylinders[k, 0]
-        dy = pos[i, 1] - cylinders[k, 1]
-        ox = dx - dt * vel[i, 0]
-        oy = dy - dt * vel[i, 1]
-        rn = math.sqrt(dx * dx + dy * dy)
-        ro = math.sqrt(ox * ox + oy * oy)
-        side = 1.0 if ro >= r else -1.0
-        d_old = side * (ro - r)
-        d_new = side * (rn - r)
-        if not (d_new < 0.0 <= d_old or d_new < g <= d_old) or rn == 0.0:
-            continue
-        target = r + side * min(stop, r if side < 0.0 else stop)
-        nx = dx / rn
-        ny = dy / rn
-        pos[i, 0] = cylinders[k, 0] + nx * target
-        pos[i, 1] = cylinders[k, 1] + ny * target
-        vn = vel[i, 0] * nx + vel[i, 1] * ny
-        vel[i, 0] -= vn * nx
-        vel[i, 1] -= vn * ny
-        count += 1
     return count

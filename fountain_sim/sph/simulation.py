@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from typing import Any
 
 import numba
@@ -74,11 +74,20 @@ def wakeups_are_slow() -> bool:
     return _LAYER[0] == "omp"
 
 
-@contextmanager
+#: ``numba_threads(None)``: a block that leaves the thread count alone, without a generator to start
+#: and numba's thread count to read (each step enters one or two)
+_THREADS_UNCHANGED = nullcontext()
+
+
 def numba_threads(count: int | None):
     """Run the block on ``count`` numba threads, restoring the thread count after (None: unchanged)."""
+    return _THREADS_UNCHANGED if count is None else _fewer_threads(count)
+
+
+@contextmanager
+def _fewer_threads(count: int):
     most = numba.get_num_threads()
-    if count is None or count >= most:
+    if count >= most:
         yield
         return
     numba.set_num_threads(count)

@@ -48,10 +48,6 @@ ROW_KERNELS = {
     "warm": lambda f, a, b: (dfsph._warm(f["sq"][a:b], b - a, 0.6, f["age"][a:b]), f["age"]),
     "clamp_to_domain": lambda f, a, b: (boundary.clamp_to_domain(f["pos"][a:b], f["vel"][a:b], b - a,
                                                                  np.full(3, -0.5), np.full(3, 0.5)), f["pos"], f["vel"]),
-    "collide": lambda f, a, b: (boundary.collide(f["pos"][a:b], f["vel"][a:b], b - a, 0.05,
-                                                 np.array([[2, 0.0, 1, 0.0, 0.0, 0.6, 0.0]]),
-                                                 np.array([[0.0, 0.0, 0.6, -1.0, 0.0]]), f["pressure"][a:b], 0.01),
-                                f["pos"], f["vel"]),
     "floor": lambda f, a, b: (effects._floor(f["pos"][a:b], f["vel"][a:b], b - a, -0.2, 0.3, 0.5), f["pos"], f["vel"]),
     "equation_of_state": lambda f, a, b: (wcsph.equation_of_state(f["density"][a:b], b - a, 1000.0, 5e4, True, True,
                                                                   f["pressure"][a:b], f["age"][a:b]),
@@ -76,7 +72,7 @@ def test_a_light_kernel_gives_the_same_rows_serial_and_parallel(name):
         np.testing.assert_array_equal(array, parts[-1][k], err_msg=f"{name}: output {k}")
     if whole[0] is not None:  # a count: the chunks' counts add up to it
         assert whole[0] == sum(p[0] for p in parts)
-    if name in ("clamp_to_domain", "collide"):
+    if name == "clamp_to_domain":
         assert whole[0] > 0  # the case exercises the corrections
 
 
