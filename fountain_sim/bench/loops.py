@@ -5,8 +5,9 @@ DFSPH passes take about 50 us on one thread), so what a second thread buys there
 the second worker joins each loop, not by the work. This times a synthetic loop (``_work``: 2,000
 elements, ``reps`` square roots each) of about 0, 18, 70 and 275 us on one thread, called back to
 back from compiled code as the solvers call theirs, and prints per size the time at 1 and at 2
-threads, the speed-up, and the second thread's overhead, t2 - t1 / 2 (what a loop loses against an
-even split). Run it as it is (numba's TBB layer, installed with fountain_sim) or on OpenMP to compare,
+threads, the speed-up, the second thread's overhead, t2 - t1 / 2 (what a loop loses against an
+even split), and the same loop compiled serially (what a light loop's kernel runs below
+``kernels.LIGHT_PARALLEL_MIN`` elements: ``--elements`` sets the size). Run it as it is (numba's TBB layer, installed with fountain_sim) or on OpenMP to compare,
 e.g. ``NUMBA_THREADING_LAYER=omp OMP_WAIT_POLICY=ACTIVE fountain_bench loops`` (spinning workers; the
 default there is PASSIVE, fountain_sim/__init__.py). Numbers are printed, never asserted.
 """
@@ -36,19 +37,36 @@ def _work(a, reps):
 
 
 @njit(cache=True)
+def _serial_work(a, reps):
+    """``_work`` run serially: the branch a light loop's kernel takes below ``kernels.LIGHT_PARALLEL_MIN``."""
+    for i in range(a.shape[0]):
+        s = 0.0
+        for r in range(reps):
+            s += np.sqrt(a[i] + r)
+        a[i] = 1.0 + s * 1e-12
+
+
+@njit(cache=True)
 def _calls(a, reps, calls):
     """``calls`` loops back to back, as ``dfsph._jacobi`` calls its passes (no interpreter between)."""
     for _ in range(calls):
         _work(a, reps)
 
 
-def per_loop_us(a: np.ndarray, reps: int, calls: int, rounds: int) -> float:
-    """The fastest of ``rounds`` mean times of one loop [us]."""
-    _calls(a, reps, 10)
+@njit(cache=True)
+def _serial_calls(a, reps, calls):
+    for _ in range(calls):
+        _serial_work(a, reps)
+
+
+def per_loop_us(a: np.ndarray, reps: int, calls: int, rounds: int, serial: bool = False) -> float:
+    """The fastest of ``rounds`` mean times of one loop [us] (``serial``: of ``_serial_work``)."""
+    run = _serial_calls if serial else _calls
+    run(a, reps, 10)
     best = float("inf")
     for _ in range(rounds):
         t0 = time.perf_counter()
-        _calls(a, reps, calls)
+        run(a, reps, calls)
         best = min(best, (time.perf_counter() - t0) / calls)
     return 1e6 * best
 
@@ -68,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         for t in threads:
             numba.set_num_threads(t)
             times[t] = per_loop_us(a, reps, args.calls, args.rounds)
+        times["serial"] = per_loop_us(a, reps, args.calls, args.rounds, serial=True)
         rows.append((reps, times))
     numba.set_num_threads(most)
     load = os.getloadavg()
@@ -76,12 +95,13 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.rounds} rounds; numba threading layer {numba.threading_layer()}"
           + (f", OMP_WAIT_POLICY={policy}" if numba.threading_layer() == "omp" else "")
           + f"; load average {load[0]:.2f} (1 min) on {cpu_text()}")
-    print(f"{'sqrt/element':>12} {'1 thread us':>11} {'2 threads us':>12} {'speed-up':>8} {'overhead us':>11}")
+    print(f"{'sqrt/element':>12} {'1 thread us':>11} {'2 threads us':>12} {'speed-up':>8} {'overhead us':>11} "
+          f"{'serial us':>9}")
     for reps, times in rows:
-        one = times[1]
+        one, serial = times[1], times["serial"]
         if 2 in times:
             two = times[2]
-            print(f"{reps:>12} {one:>11.2f} {two:>12.2f} {one / two:>8.2f} {two - one / 2:>11.2f}")
+            print(f"{reps:>12} {one:>11.2f} {two:>12.2f} {one / two:>8.2f} {two - one / 2:>11.2f} {serial:>9.2f}")
         else:
-            print(f"{reps:>12} {one:>11.2f} {'-':>12} {'-':>8} {'-':>11}")
+            print(f"{reps:>12} {one:>11.2f} {'-':>12} {'-':>8} {'-':>11} {serial:>9.2f}")
     return 0

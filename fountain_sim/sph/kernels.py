@@ -31,12 +31,15 @@ def slot(j):
 
 
 #: the fewest elements a light loop (a few loads and stores per particle: the integration, the
-#: boundaries' clamps, the reorder's gathers, the solves' set-up) runs in parallel for; below it its
-#: kernel takes a serial branch. On numba's TBB layer a parallel loop costs 4-8 us at 1 thread and
-#: 7-13 us at 2 against 1.2-2 us for the same loop run serially at 2,000 particles, and a step runs
-#: about fifteen such loops; at 20,000 the serial loop still took 24 us against 38 (2 threads), at
-#: 200,000 273 against 221 (docs/speed.md, *Twenty-third session*). 8,000 is where the grid stage,
-#: all light loops, became faster on 2 threads than on 1 (``simulation``'s grid on TBB).
+#: clamps, the grid's cell sort and the reorder's gathers, the solves' set-up) runs in parallel for;
+#: below it its kernel takes a serial branch. On numba's TBB layer a parallel loop costs microseconds
+#: to start and join: ``fountain_bench loops``' loop that only stores (back to back from compiled
+#: code) took 2.9 us at 1 thread, 5.5 at 2 and 0.4 serially at 2,000 elements, 4.4 / 7.4 / 1.7 at
+#: 8,000, 6.6 / 8.4 / 4.1 at 20,000; called from Python each call also pays its dispatch. The
+#: fountain's step runs about fifteen such loops; with the serial branches its step took 90-126 us
+#: less at 2 threads and 142 us less at 1 (``docs/experiments/light_loops.py``; docs/speed.md,
+#: *Twenty-third session*). 8,000 is where the grid stage, all light loops, became faster on 2 threads
+#: than on 1 (the fourth session's measurement on TBB).
 LIGHT_PARALLEL_MIN = 8000
 
 CUBIC = 0

@@ -76,12 +76,14 @@ def test_scaling_quick_prints_exponent_and_memory():
 def test_loops_times_one_parallel_loop_at_one_and_two_threads():
     text = bench("loops", "--calls", "50", "--rounds", "1")
     assert re.search(r"numba threading layer (tbb|omp|workqueue)", text), text
-    rows = re.findall(rf"^\s+(\d+)\s+({NUMBER})\s+({NUMBER})\s+({NUMBER})\s+(-?{NUMBER})$", text, re.M)
+    rows = re.findall(rf"^\s+(\d+)\s+({NUMBER})\s+({NUMBER})\s+({NUMBER})\s+(-?{NUMBER})\s+({NUMBER})$", text,
+                      re.M)
     assert [int(r[0]) for r in rows] == [0, 5, 20, 80], text
-    for _, one, two, speedup, overhead in rows:
+    for _, one, two, speedup, overhead, _serial in rows:
         assert float(speedup) == pytest.approx(float(one) / float(two), rel=0.02, abs=0.01)
         assert float(overhead) == pytest.approx(float(two) - float(one) / 2, abs=0.02)
     assert float(rows[-1][1]) > float(rows[0][1])  # more square roots per element take longer
+    assert float(rows[-1][5]) > float(rows[0][5])  # and serially too
 
 
 def test_scaling_takes_each_size_median_over_its_rounds():
