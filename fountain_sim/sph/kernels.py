@@ -39,7 +39,8 @@ def slot(j):
 #: fountain's step runs about fifteen such loops; with the serial branches its step took 90-126 us
 #: less at 2 threads and 142 us less at 1 (``docs/experiments/light_loops.py``; docs/speed.md,
 #: *Twenty-third session*). 8,000 is where the grid stage, all light loops, became faster on 2 threads
-#: than on 1 (the fourth session's measurement on TBB).
+#: than on 1 (the stage alone, 1 / 2 threads, on a sorted state, 2026-12-14: 1,840 particles 0.069 /
+#: 0.105 ms, 3,296 0.096 / 0.140, 4,096 0.104 / 0.133, but 10,648 0.248 / 0.220 and 32,768 0.80 / 0.59).
 LIGHT_PARALLEL_MIN = 8000
 
 CUBIC = 0

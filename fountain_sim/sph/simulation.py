@@ -42,7 +42,6 @@ FORCE_FACTOR = 0.25
 #: threads took the same (0.83 / 0.85 ms at 32,768, 2.61 / 2.57 at 97,336).
 GRID_PARALLEL_MIN = 75000
 
-
 #: the fewest particles whose step runs on more than one thread on numba's TBB layer (on OpenMP: the
 #: solver's ``parallel_min_particles``). Measured 2026-12-14, 2 threads against 1 on TBB, ms per step:
 #: the 488-particle jet 0.106 / 0.072, the DFSPH tank at 125 particles 0.42 / 0.28, at 512 0.73 / 0.77,
@@ -120,7 +119,7 @@ def _symplectic_euler(pos, vel, acc, age, n, dt):
 @njit(cache=True, parallel=True)
 def _max_norms(v, a, n, count, wall_count, split):
     """(max |v_i| over particles with a fluid or wall neighbour, max |v_i| over those without, max_i |a_i|)
-    over the first n rows, in one parallel loop; ``split`` False: every particle counts as having one
+    over the first n rows, in one loop; ``split`` False: every particle counts as having one
     (``count``, ``wall_count``: this step's neighbour counts, read only when ``split``)."""
     if n < LIGHT_PARALLEL_MIN:
         mv = 0.0
