@@ -279,7 +279,8 @@ class Simulation:
         self.calls: dict[str, int] = {"grid": 0, "density": 0, "pressure": 0,
                                       **{e.name: 0 for e in self.effects}}
         self.stage_s: dict[str, float] = {}
-        self._dt_limit = math.inf
+        self._dt_limit = math.inf  # [s] a cap on the next step (the step guard's retries)
+        self._dt_land = math.inf   # [s] the time left to the end of an ``advance`` (``choose_dt``)
 
         self.lattice = self._scene_lattice()
         initial, depth = self._initial_fluid()
@@ -431,7 +432,24 @@ class Simulation:
             dt = min(dt, FORCE_FACTOR * math.sqrt(self.spacing / amax))
         for effect in self.effects:
             dt = min(dt, effect.max_dt())
-        return min(dt, self._dt_limit)
+        return self._landing(min(dt, self._dt_limit))
+
+    def _landing(self, dt: float) -> float:
+        """The step an ``advance`` takes towards its end, ``_dt_land`` [s] away: the time left split evenly
+        over as many steps as dt needs for it (all of it when one does), rather than full steps and a
+        short remainder. DFSPH's pressure is the impulse that projects a step's velocities over that
+        step, and the constant-density solve removes the compression left by the last one, so a short
+        remainder reads as a pressure many times too high and warm-starts the next solve with it: the
+        tank at CFL 0.8 (3.07 ms steps), advanced to each sample with a 0.8 ms remainder, read a
+        pressure-profile error of 0.44 rho0 g H against 0.065 when stepped to the samples without one
+        (docs/accuracy.md). It takes the same number of steps; a 1e-9 relative slack keeps an interval of
+        exactly k steps at k."""
+        left = self._dt_land
+        if left <= dt * (1.0 + 1e-9):
+            return left
+        if left == math.inf:  # not within an advance
+            return dt
+        return left / math.ceil(left / dt * (1.0 - 1e-9))
 
     def integrate(self, dt: float) -> None:
         with self.timed("integration"):
@@ -504,12 +522,12 @@ class Simulation:
         steps = 0
         try:
             while end - self.time > 1e-12 * max(1.0, abs(end)):
-                self._dt_limit = end - self.time
+                self._dt_land = end - self.time
                 if self.step() == 0.0:  # paused by the step guard
                     break
                 steps += 1
         finally:
-            self._dt_limit = math.inf
+            self._dt_land = math.inf
         if steps and self.guard.paused_reason is None:
             self.time = max(self.time, end)
         return steps

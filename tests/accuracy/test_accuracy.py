@@ -85,6 +85,18 @@ def test_hydrostatic_pressure_error_falls_with_spacing(solver):
             (spacing, coarse.errors, fine.errors)
 
 
+def test_dfsph_pressure_profile_holds_at_a_long_step():
+    """The tank at CFL 0.8 (dt_max 4 ms, steps of about 3 ms) reads the pressure profile it reads at CFL
+    0.4 (2 ms steps). The case advances to each of its samples: until advance() spread the time left
+    evenly, the step landing on a sample was the short remainder, and DFSPH's pressure, the impulse of a
+    projection over the step, read 0.51 rho0 g H of error there against 0.10 at CFL 0.4."""
+    short = run("hydrostatic", RunConfig("dfsph", spacing=0.06, cfl=0.4))
+    long = run("hydrostatic", RunConfig("dfsph", spacing=0.06, cfl=0.8))
+    assert long.steps < 0.6 * short.steps, (long.steps, short.steps)
+    assert long.errors["pressure_profile_error"] < 1.3 * short.errors["pressure_profile_error"], \
+        (short.errors, long.errors)
+
+
 def test_dam_break_front_error_falls_with_spacing():
     """The numerical error of the front falls as the spacing shrinks: successive refinements a/5 -> a/10
     -> a/15 move the front Z(T) less and less (Cauchy convergence, on the Martin & Moyce instants).

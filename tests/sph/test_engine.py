@@ -132,6 +132,31 @@ def test_advance_lands_on_the_requested_time():
     assert sim.advance(0.0) == 0
 
 
+def test_advance_spreads_the_time_left_evenly():
+    """advance() splits the time left over as many steps as its step needs instead of taking full steps
+    and a short remainder, which a DFSPH solve reads as a pressure many times too high: the same number
+    of steps, none shorter than (k - 1) / k of the free step, the last landing on the time exactly."""
+    sim = Simulation(Scene.load("hydrostatic_tank").with_solver("dfsph").with_overrides(TINY_TANK))
+    sim.advance(0.05)
+    free = sim.dt
+    taken = []
+    step = sim.step
+
+    def observed():
+        dt = step()
+        taken.append(dt)
+        return dt
+
+    sim.step = observed
+    start = sim.time
+    steps = sim.advance(3.4 * free)
+    assert steps == len(taken) == 4, taken
+    assert min(taken) >= 0.75 * free and max(taken) <= free * (1 + 1e-9), (taken, free)
+    assert sim.time == pytest.approx(start + 3.4 * free, abs=1e-12)
+    taken.clear()
+    assert sim.advance(2.0 * free) == 2 and taken == pytest.approx([free, free], rel=1e-9)  # whole steps stay whole
+
+
 def test_same_seed_same_trajectory_other_seed_differs():
     def run(seed):
         sim = Simulation(Scene.load("fountain").with_overrides({"emitter.jitter": 0.05}), seed=seed)

@@ -481,7 +481,7 @@ def _jacobi(n, offset, cnt, wcnt, fluid, unit, wall, wall_up, wall_sum, wall_up_
 
     The constant-density solve counts the compression already there with weight min(1, 2 dt / dt_last):
     the velocity it takes is about compression x h / dt, so a step much shorter than the last one
-    (advance()'s shortened last step, the step guard's retries) removing it all would shoot particles
+    (an advance() over less than a step, the step guard's retries) removing it all would shoot particles
     out (issue 6: 113 m/s from a 0.1 ms step after 5 ms ones, worse at every retry). Removing it no
     faster than a step of half the last one would keeps that velocity bounded; steps longer than half
     the last (every step the CFL controller takes on its own) are unchanged. ``dt_last`` is the
