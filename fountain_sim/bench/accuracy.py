@@ -73,7 +73,7 @@ def sweep(quick: bool) -> list[tuple[str, RunConfig]]:
     for solver in solvers:
         runs.append(("fountain", RunConfig(solver, cfl=0.4)))
         runs.append(("fountain", RunConfig(solver, spacing=0.04, cfl=0.4)))
-    runs.append(("fountain", RunConfig("dfsph", cfl=0.4, step_speed="closing")))
+    runs += [("fountain", RunConfig("dfsph", cfl=c, step_speed="closing")) for c in (0.4, 0.8)]
     return runs
 
 
@@ -272,6 +272,31 @@ def _knob_prices(results, knob: str, value, with_: str, without: str) -> list[st
     return out
 
 
+def _cfl_prices(results) -> list[str]:
+    """For each case and solver whose runs differ in the time-step factor only, the primary error and the
+    cost at each factor, smallest factor first."""
+    keys = {"hydrostatic": ("pressure_profile_error", "tank p-profile error"),
+            "dam_break": ("front_rms_error", "dam-break front RMS"),
+            "fountain": ("apex_error", "fountain storey-apex error")}
+    groups: dict[tuple, list] = {}
+    for r in results:
+        if r.case in keys and r.config.cfl is not None:
+            knobs = tuple(getattr(r.config, knob) for knob in KNOBS)
+            groups.setdefault((r.case, r.config.solver, r.config.spacing, knobs), []).append(r)
+    out = []
+    for (case, solver, spacing, knobs), rs in groups.items():
+        if len({r.config.cfl for r in rs}) < 2:
+            continue
+        rs = sorted(rs, key=lambda r: r.config.cfl)
+        key, what = keys[case]
+        label = "".join(f" {k}={v}" for k, v in zip(KNOBS, knobs) if v is not None)
+        where = f"spacing {spacing:g} m" if spacing is not None else "the scene's spacing"
+        out.append(f"{solver.upper()}{label} {what} " + " / ".join(f"{r.errors[key]:.3g}" for r in rs)
+                   + " at CFL " + " / ".join(f"{r.config.cfl:g}" for r in rs) + ", "
+                   + " / ".join(f"{r.wall_per_sim_s:.3g}" for r in rs) + f" s/s ({where})")
+    return out
+
+
 def _reading(results) -> list[str]:
     """A few sentences made from the numbers of this run."""
     out = []
@@ -317,6 +342,10 @@ def _reading(results) -> list[str]:
                          f"(order {model:.2g}); the change between refinements {shrinks(numeric)} "
                          f"(order {numeric:.2g}).")
         out.append(text)
+    steps = _cfl_prices(results)
+    if steps:
+        out.append("- The time-step factor (`time.cfl`, default 0.4; `time.dt_max` scaled with it, so it sets "
+                   "DFSPH's step too): " + "; ".join(steps) + ".")
     gap = _knob_prices(results, "wall_gap", 0.0, "with the gap", "without")
     if gap:
         out.append("- The no-tunnelling guard's gap (`fluid.wall_gap`, default 0.5 spacing; 0 stops a particle on "

@@ -153,6 +153,22 @@ def test_scene_for_rejects_bad_combinations():
     assert e.value.key == "fluid.kernel"
 
 
+def test_the_reading_prices_the_time_step_factor_on_runs_that_differ_in_it_only():
+    """The time-step line groups runs by case, solver, spacing and every other knob, and lists error and
+    cost by factor; a run that differs in another knob too is not in its group."""
+    from fountain_sim.bench.accuracy import _cfl_prices
+    from fountain_sim.validation import Result
+
+    def result(cfl, error, wall, **knobs):
+        return Result("hydrostatic", RunConfig("dfsph", spacing=0.03, cfl=cfl, **knobs),
+                      {"pressure_profile_error": error}, wall_s=wall, simulated_s=0.5, steps=10)
+
+    lines = _cfl_prices([result(0.8, 0.05, 0.5), result(0.4, 0.07, 1.0), result(0.4, 0.06, 1.0, sweep="gauss_seidel"),
+                         result(0.2, 0.04, 2.0)])
+    assert lines == ["DFSPH tank p-profile error 0.04 / 0.07 / 0.05 at CFL 0.2 / 0.4 / 0.8, 4 / 2 / 1 s/s "
+                     "(spacing 0.03 m)"], lines
+
+
 def test_quick_report_is_well_formed(tmp_path):
     done = subprocess.run(BENCH + ["--quick", "--no-progress", "--out", str(tmp_path)], capture_output=True,
                           text=True, timeout=300)
