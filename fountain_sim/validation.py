@@ -308,7 +308,7 @@ class _Meter:
         self.particle_steps += n
 
     def until(self, t_end: float) -> None:
-        """Advance to t_end (``sim.advance`` spreads the time left evenly over its last steps); for cases
+        """Advance to t_end (``sim.advance`` spreads the time left evenly over its steps); for cases
         without emission."""
         n = self.sim.pool.n
         t0 = time.perf_counter()

@@ -31,6 +31,10 @@ from fountain_sim.validation import DAM_A, KNOBS, G, RunConfig, convergence_orde
 PRIMARY = {"hydrostatic": "density_error_mean", "hydrostatic_profile": "pressure_profile_error",
            "dam_break": "front_rms_error", "jet": "apex_error", "fountain": "apex_error"}
 REPO = Path(__file__).resolve().parents[2]
+#: the error a knob is priced by in the reading, per case, and its name there
+PRICED = {"hydrostatic": ("pressure_profile_error", "tank p-profile error"),
+          "dam_break": ("front_rms_error", "dam-break front RMS"),
+          "fountain": ("apex_error", "fountain storey-apex error")}
 #: DFSPH's pair-row entries other than its default 16-bit fixed point (``dfsph.pair_rows``)
 PAIR_ROWS = tuple(entries for entries in ENTRY_TYPES if entries != DEFAULT_ENTRIES)
 
@@ -250,18 +254,15 @@ def _orders(results) -> list[str]:
 def _knob_prices(results, knob: str, value, with_: str, without: str) -> list[str]:
     """Each run with the knob (a ``RunConfig`` field) at ``value`` against the run at the same spacing
     and CFL at the defaults; ``with_`` / ``without`` name the default and the value in the text."""
-    keys = {"hydrostatic": ("pressure_profile_error", "tank p-profile error"),
-            "dam_break": ("front_rms_error", "dam-break front RMS"),
-            "fountain": ("apex_error", "fountain storey-apex error")}
     out = []
     for r in results:
-        if getattr(r.config, knob) != value or r.case not in keys:
+        if getattr(r.config, knob) != value or r.case not in PRICED:
             continue
         base = [b for b in results if b.case == r.case and b.config.solver == r.config.solver
                 and b.config.spacing == r.config.spacing and b.config.cfl == r.config.cfl and _at_defaults(b.config)]
         if base:
             b = base[0]
-            key, what = keys[r.case]
+            key, what = PRICED[r.case]
             mean = "density_error_mean"
             compression = (f" (mean density error {100 * b.errors[mean]:.3g} against {100 * r.errors[mean]:.3g} %)"
                            if r.case == "hydrostatic" else "")
@@ -275,12 +276,9 @@ def _knob_prices(results, knob: str, value, with_: str, without: str) -> list[st
 def _cfl_prices(results) -> list[str]:
     """For each case and solver whose runs differ in the time-step factor only, the primary error and the
     cost at each factor, smallest factor first."""
-    keys = {"hydrostatic": ("pressure_profile_error", "tank p-profile error"),
-            "dam_break": ("front_rms_error", "dam-break front RMS"),
-            "fountain": ("apex_error", "fountain storey-apex error")}
     groups: dict[tuple, list] = {}
     for r in results:
-        if r.case in keys and r.config.cfl is not None:
+        if r.case in PRICED and r.config.cfl is not None:
             knobs = tuple(getattr(r.config, knob) for knob in KNOBS)
             groups.setdefault((r.case, r.config.solver, r.config.spacing, knobs), []).append(r)
     out = []
@@ -288,7 +286,7 @@ def _cfl_prices(results) -> list[str]:
         if len({r.config.cfl for r in rs}) < 2:
             continue
         rs = sorted(rs, key=lambda r: r.config.cfl)
-        key, what = keys[case]
+        key, what = PRICED[case]
         label = "".join(f" {k}={v}" for k, v in zip(KNOBS, knobs) if v is not None)
         where = f"spacing {spacing:g} m" if spacing is not None else "the scene's spacing"
         out.append(f"{solver.upper()}{label} {what} " + " / ".join(f"{r.errors[key]:.3g}" for r in rs)

@@ -445,10 +445,10 @@ class Simulation:
         (docs/accuracy.md). It takes the same number of steps; a 1e-9 relative slack keeps an interval of
         exactly k steps at k."""
         left = self._dt_land
-        if left <= dt * (1.0 + 1e-9):
-            return left
         if left == math.inf:  # not within an advance
             return dt
+        if left <= dt * (1.0 + 1e-9):
+            return left
         return left / math.ceil(left / dt * (1.0 - 1e-9))
 
     def integrate(self, dt: float) -> None:
