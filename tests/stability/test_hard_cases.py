@@ -186,6 +186,16 @@ def test_emission_never_compresses_the_fluid(solver):
     assert fresh_seen > 20
 
 
+def test_the_fountain_at_cfl_0_8_runs_clean(solver):
+    """The README's longer steps, CFL 0.8 with dt_max scaled with it (what ``fountain_bench realtime --cfl
+    0.8`` and the accuracy sweep run) and closing speeds: the fountain keeps every invariant for a second,
+    without a rollback. At CFL 1.0 the same fountain lets a WCSPH particle through a wall within 0.9 s
+    (and DFSPH's at the scene's spacing compresses 28 %)."""
+    sim = fountain(solver, **{"time.cfl": 0.8, "time.dt_max": 0.004, "time.step_speed": "closing"})
+    run(sim, 1.0, checked(sim, density_bound=FOUNTAIN_DENSITY))
+    assert sim.stats()["rollbacks"] == 0
+
+
 @pytest.mark.parametrize("step_speed", ["particle", "closing"])
 def test_a_step_ten_times_too_large_is_capped(solver, step_speed):
     """dt_max 10x the step the controller takes in the running fountain: the steps stay within its
