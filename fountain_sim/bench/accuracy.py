@@ -289,8 +289,11 @@ def _cfl_prices(results) -> list[str]:
         key, what = PRICED[case]
         label = "".join(f" {k}={v}" for k, v in zip(KNOBS, knobs) if v is not None)
         where = f"spacing {spacing:g} m" if spacing is not None else "the scene's spacing"
+        mean = "density_error_mean"
+        compression = (" (mean compression " + " / ".join(f"{100 * r.errors[mean]:.3g}" for r in rs) + " %)"
+                       if all(mean in r.errors for r in rs) else "")
         out.append(f"{solver.upper()}{label} {what} " + " / ".join(f"{r.errors[key]:.3g}" for r in rs)
-                   + " at CFL " + " / ".join(f"{r.config.cfl:g}" for r in rs) + ", "
+                   + " at CFL " + " / ".join(f"{r.config.cfl:g}" for r in rs) + compression + ", "
                    + " / ".join(f"{r.wall_per_sim_s:.3g}" for r in rs) + f" s/s ({where})")
     return out
 

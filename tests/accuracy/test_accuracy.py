@@ -161,12 +161,13 @@ def test_the_reading_prices_the_time_step_factor_on_runs_that_differ_in_it_only(
 
     def result(cfl, error, wall, **knobs):
         return Result("hydrostatic", RunConfig("dfsph", spacing=0.03, cfl=cfl, **knobs),
-                      {"pressure_profile_error": error}, wall_s=wall, simulated_s=0.5, steps=10)
+                      {"pressure_profile_error": error, "density_error_mean": error / 50}, wall_s=wall,
+                      simulated_s=0.5, steps=10)
 
     lines = _cfl_prices([result(0.8, 0.05, 0.5), result(0.4, 0.07, 1.0), result(0.4, 0.06, 1.0, sweep="gauss_seidel"),
                          result(0.2, 0.04, 2.0)])
-    assert lines == ["DFSPH tank p-profile error 0.04 / 0.07 / 0.05 at CFL 0.2 / 0.4 / 0.8, 4 / 2 / 1 s/s "
-                     "(spacing 0.03 m)"], lines
+    assert lines == ["DFSPH tank p-profile error 0.04 / 0.07 / 0.05 at CFL 0.2 / 0.4 / 0.8 (mean compression "
+                     "0.08 / 0.14 / 0.1 %), 4 / 2 / 1 s/s (spacing 0.03 m)"], lines
 
 
 def test_quick_report_is_well_formed(tmp_path):
