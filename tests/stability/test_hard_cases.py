@@ -187,11 +187,20 @@ def test_emission_never_compresses_the_fluid(solver):
 
 
 def test_the_fountain_at_cfl_0_8_runs_clean(solver):
-    """The README's longer steps, CFL 0.8 with dt_max scaled with it (what ``fountain_bench realtime --cfl
-    0.8`` and the accuracy sweep run) and closing speeds: the fountain keeps every invariant for a second,
-    without a rollback. At CFL 1.0 the same fountain lets a WCSPH particle through a wall within 0.9 s
-    (and DFSPH's at the scene's spacing compresses 28 %)."""
+    """Longer steps, CFL 0.8 with dt_max scaled with it (as ``fountain_bench realtime --cfl 0.8`` and the
+    accuracy sweep run them), with closing speeds: the fountain keeps every invariant for a second, the
+    domain clamp's included, without a rollback. At CFL 1.0 a WCSPH jet particle is kicked to the
+    domain's top at 3 m (the fast storey's apex is 2.83 m) within 0.9 s."""
     sim = fountain(solver, **{"time.cfl": 0.8, "time.dt_max": 0.004, "time.step_speed": "closing"})
+    run(sim, 1.0, checked(sim, density_bound=FOUNTAIN_DENSITY))
+    assert sim.stats()["rollbacks"] == 0
+
+
+def test_the_dfsph_fountain_at_cfl_0_8_with_the_particle_speed_runs_clean():
+    """The README's DFSPH fountain at CFL 0.8 with the particle speed (where closing speeds would not
+    lengthen its step: the jets' own speed bounds it): every invariant for a second, no rollback. (WCSPH
+    so sends a splash to the scene's side, 1.5 m out, at 0.98 s: the domain clamp's invariant.)"""
+    sim = fountain("dfsph", **{"time.cfl": 0.8, "time.dt_max": 0.004})
     run(sim, 1.0, checked(sim, density_bound=FOUNTAIN_DENSITY))
     assert sim.stats()["rollbacks"] == 0
 
