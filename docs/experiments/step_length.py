@@ -1,11 +1,11 @@
 """What the length of a step does to DFSPH's pressure, and how long the fountain's steps can be
 (docs/speed.md, *Twenty-fourth session*).
 
-    python docs/experiments/step_length.py remainder     # the tank sampled three ways
+    python docs/experiments/step_length.py remainder [--spacing 0.06]   # the tank sampled three ways
     python docs/experiments/step_length.py cfl           # CFL 0.8 against 1.0: errors and invariants
     python docs/experiments/step_length.py solves        # what the fountain's solves leave at zero
 
-``remainder``: the validation tank (DFSPH, 0.03 m, CFL 0.8: 3.07 ms steps) read at each of its ten
+``remainder``: the validation tank (DFSPH, 0.03 m or ``--spacing``, CFL 0.8: 3.07 ms steps at 0.03 m) read at each of its ten
 samples over the last half of its 0.5 s, stepped three ways: ``step()`` until the sample time is
 passed (no step shortened), ``advance()`` to it (the time left spread evenly, as the engine does now),
 and full steps then ``advance()`` over the remainder alone (a step a fraction of the others, as
@@ -36,13 +36,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "stability"))
 
 
-def remainder() -> None:
+def remainder(spacing: float) -> None:
     from fountain_sim.sph import Simulation
     from fountain_sim.validation import (TANK_DEPTH, RunConfig, default_duration, hydrostatic_pressure,
                                          pressure_profile_error, scene_for)
 
     duration = default_duration("hydrostatic")
-    scene = scene_for("hydrostatic", RunConfig("dfsph", spacing=0.03, cfl=0.8))
+    scene = scene_for("hydrostatic", RunConfig("dfsph", spacing=spacing, cfl=0.8))
     for mode in ("step", "advance", "remainder"):
         sim = Simulation(scene, seed=0)
         errors, bands, last = [], None, []
@@ -140,7 +140,12 @@ def solves() -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("remainder", "cfl", "solves"))
-    {"remainder": remainder, "cfl": cfl, "solves": solves}[parser.parse_args().what]()
+    parser.add_argument("--spacing", type=float, default=0.03, help="the tank's spacing for remainder [m]")
+    args = parser.parse_args()
+    if args.what == "remainder":
+        remainder(args.spacing)
+    else:
+        {"cfl": cfl, "solves": solves}[args.what]()
 
 
 if __name__ == "__main__":
