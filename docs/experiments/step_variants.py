@@ -17,8 +17,8 @@
   two in turn: the machine's drift between launches is as large as the effect.
 - ``iterations``: over the peer case's ``--seconds``, how many steps took each number of iterations in
   the two solves, and the final errors against the tolerances (``--overrides``: scene settings).
-- ``emission``: what the fountain's emission stage spends, per step, on finding the expired particles,
-  retiring them and the emitter itself, over 3,000 steps; and ``_expired`` alone, called right after a
+- ``emission``: what the fountain's emission stage spends, per step, on retiring the expired particles
+  (``retire_expired``, one compiled call since the twenty-fifth session) and the emitter, over 3,000 steps; and ``_expired`` alone, called right after a
   step, called again at once, and in a tight loop.
 - ``calls``: the Python function calls (numba's dispatchers among them) a step of the fountain makes,
   counted by cProfile over 1,000 steps, and the ten most called.
@@ -141,9 +141,8 @@ def emission(args) -> None:
     for _ in range(50):
         sim.step()
     pool, emitter = sim.pool, sim.emitter
-    spent = {"expired_rows": 0.0, "remove_rows": 0.0, "emitter": 0.0, "stage": 0.0}
-    pool.expired_rows = timed(spent, "expired_rows", pool.expired_rows)
-    pool.remove_rows = timed(spent, "remove_rows", pool.remove_rows)
+    spent = {"retire_expired": 0.0, "emitter": 0.0, "stage": 0.0}
+    pool.retire_expired = timed(spent, "retire_expired", pool.retire_expired)
     emitter.emit = timed(spent, "emitter", emitter.emit)
     steps, placed = 3000, sim.emitted
     for _ in range(steps):

@@ -105,6 +105,85 @@ def _place_density(cpos, cvel, crho, cmass, nc, wpos, wpsi, wrows, nw, px, py, p
     return rho
 
 
+#: the wall arguments of ``_emit_due`` in a scene without walls (no neighbour grid)
+_NO_WALLS = (np.zeros((0, 3)), np.zeros(0), 0)
+
+
+@njit(cache=True, inline="always")
+def _zero_row(i, rows, real, ints, bytes_):
+    """Row i of every field of the four groups (``ParticleState.field_groups``) set to 0."""
+    for f in range(len(rows)):
+        for c in range(rows[f].shape[1]):
+            rows[f][i, c] = 0.0
+    for f in range(len(real)):
+        real[f][i] = 0.0
+    for f in range(len(ints)):
+        ints[f][i] = 0
+    for f in range(len(bytes_)):
+        bytes_[f][i] = 0
+
+
+@njit(cache=True)
+def _emit_due(due, draws, ids, reused, next_id, n, pos, vel, density, mass, pid, pkind, rows, real, ints, bytes_,
+              wpos, wpsi, wn, near, near_wall, cpos, cvel, crho, cmass, cw, px, py, pz, speeds, storey, angle,
+              angle_step, spread, jitter, rate, backlog, dt, clearance, dense, m, h, kind, rho0):
+    """Place up to ``due`` particles at rows n, n + 1, ... of the pool (``FountainEmitter.emit``, by the module
+    docstring's rules) and return (placed, tried, storey, angle): the particles placed, those tried (the
+    placed ones and the one the no-overlap rule held back, where it stopped), and the emitter's next
+    storey and angle. Particle k takes the uniform draws -1 + 2 draws[2k] and -1 + 2 draws[2k + 1] (what
+    ``rng.uniform(-1, 1)`` makes of the same doubles), the id ids[k] for k < ``reused`` and then
+    next_id, next_id + 1, ..., and 0 in every other field. It starts where it would be had it left
+    ``lead`` [s] before the step's end, when the backlog passed k + 1 (at most dt: one held back by the
+    no-overlap rule leaves in this step; 0 under the report's generation_step, ``rate`` 0)."""
+    travel = dt * (speeds.max() + spread + jitter)
+    reach = max(clearance, h if dense else 0.0) + travel
+    count = _near(pos, n, px, py, pz, reach, near)
+    nc = 0
+    nw = 0
+    if dense:
+        if count == near.size:  # that many within two spacings: far denser than rest
+            return 0, 0, storey, angle
+        for k in range(count):
+            r = near[k]
+            for c in range(3):
+                cpos[k, c] = pos[r, c]
+                cvel[k, c] = vel[r, c]
+            crho[k] = density[r]  # of the step's start: the jet moved < 1 % of a spacing
+            cmass[k] = mass[r]
+        nc = count
+        nw = _near(wpos, wn, px, py, pz, h + travel, near_wall)
+    placed = 0
+    for k in range(due):
+        vx = spread * math.cos(angle) + jitter * (-1.0 + 2.0 * draws[2 * k])
+        vy = spread * math.sin(angle) + jitter * (-1.0 + 2.0 * draws[2 * k + 1])
+        vz = speeds[storey]
+        lead = min(max((backlog - (k + 1)) / rate, 0.0), dt) if rate > 0.0 else 0.0
+        x, y, z = px + vx * lead, py + vy * lead, pz + vz * lead
+        if clearance > 0.0 and _within(pos, vel, near, count, n, n + placed, px, py, pz, clearance, lead):
+            return placed, k + 1, storey, angle
+        if dense:
+            rho = -1.0 if nc == crho.size else _place_density(cpos, cvel, crho, cmass, nc, wpos, wpsi, near_wall, nw,
+                                                               px, py, pz, lead, m, h, kind, rho0, cw)
+            if rho < 0.0:
+                return placed, k + 1, storey, angle
+            cpos[nc, 0], cpos[nc, 1], cpos[nc, 2] = x, y, z
+            cvel[nc, 0], cvel[nc, 1], cvel[nc, 2] = vx, vy, vz
+            crho[nc] = rho
+            cmass[nc] = m
+            nc += 1
+        i = n + placed
+        _zero_row(i, rows, real, ints, bytes_)
+        pos[i, 0], pos[i, 1], pos[i, 2] = x, y, z
+        vel[i, 0], vel[i, 1], vel[i, 2] = vx, vy, vz
+        mass[i] = m
+        pid[i] = ids[placed] if placed < reused else next_id + placed - reused
+        pkind[i] = EMITTED
+        placed += 1
+        storey = (storey + 1) % speeds.size
+        angle = np.fmod(angle + angle_step, 2.0 * math.pi)
+    return placed, due, storey, angle
+
+
 class FountainEmitter:
     name = "emitter"
     SETTINGS = (
@@ -143,6 +222,7 @@ class FountainEmitter:
         self._crho = np.zeros(2 * self.MAX_NEAR)
         self._cmass = np.zeros(2 * self.MAX_NEAR)
         self._cw = np.zeros(2 * self.MAX_NEAR)
+        self._ids = np.zeros(4, dtype=np.int64)  # the ids of the particles due in a step
 
     def on_change(self, key: str, value) -> None:
         if key == "emitter.speeds":
@@ -157,75 +237,53 @@ class FountainEmitter:
         return int(self.backlog)
 
     def emit(self, dt: float) -> int:
-        """Place the particles due in this step of ``dt`` [s]; returns how many were placed."""
+        """Place the particles due in this step of ``dt`` [s]; returns how many were placed.
+
+        One compiled call (``_emit_due``) finds the nozzle's neighbourhood, judges each particle due by
+        the no-overlap rule and writes the placed ones into the pool; here are only the settings, the
+        random draws and the free ids: the same draws in the same order as one ``rng.uniform(-1, 1, 2)``
+        per particle tried (those drawn for particles not tried are given back), so a run is the one
+        the emitter's Python loop made, to the bit. That loop cost the 1,928-particle fountain's emission
+        stage about a third of its time: its numpy calls, after the step's kernels, took several times
+        what they take alone (docs/speed.md, *Twenty-fifth session*)."""
         sim, v = self.sim, self.sim.values
         if not v["emitter.enabled"]:
             return 0
-        due = min(self.due(dt), v["particles.max_count"] - sim.pool.n)
+        st = sim.pool
+        due = min(self.due(dt), v["particles.max_count"] - st.n, st.capacity - st.n)
         if due <= 0:
             return 0
-        speeds = v["emitter.speeds"]
-        px, py, pz = v["emitter.position"]
-        spread, jitter = v["emitter.spread"], v["emitter.jitter"]
         clearance = v["emitter.clearance"] * sim.spacing
-        st = sim.pool
-        travel = dt * (max(speeds) + spread + jitter)
-        dense = clearance > 0.0 and sim.uses_grid  # the density half of the rule
-        reach = max(clearance, sim.support if dense else 0.0) + travel
-        count = _near(st.arrays["position"], st.n, px, py, pz, reach, self._near)
-        nc = nw = 0
-        if dense:
-            if count == self.MAX_NEAR:  # that many within two spacings: far denser than rest
-                return 0
-            a = st.arrays
-            rows = self._near[:count]
-            self._cpos[:count] = a["position"][rows]
-            self._cvel[:count] = a["velocity"][rows]
-            self._crho[:count] = a["density"][rows]  # of the step's start: the jet moved < 1 % of a spacing
-            self._cmass[:count] = a["mass"][rows]
-            nc = count
-            walls = sim.walls
-            nw = _near(walls.position, walls.n, px, py, pz, sim.support + travel, self._near_wall)
-        rate = v["emitter.rate"] if v["emitter.generation_step"] == 0 else 0.0
-        placed = 0
-        for k in range(due):
-            a = self.angle
-            u = sim.rng.uniform(-1.0, 1.0, 2)
-            vel = (spread * math.cos(a) + jitter * u[0], spread * math.sin(a) + jitter * u[1], speeds[self.storey])
-            lead = self.lead(k, rate, dt)
-            p = (px + vel[0] * lead, py + vel[1] * lead, pz + vel[2] * lead)
-            if clearance > 0.0 and self._blocked(px, py, pz, clearance, count, placed, lead):
-                break
-            if dense:
-                rho = -1.0 if nc == self._crho.size else _place_density(
-                    self._cpos, self._cvel, self._crho, self._cmass, nc, sim.walls.position, sim.walls.psi,
-                    self._near_wall, nw, px, py, pz, lead, sim.particle_mass, sim.support, sim.kernel,
-                    v["fluid.rest_density"], self._cw)
-                if rho < 0.0:
-                    break
-                self._cpos[nc], self._cvel[nc], self._crho[nc], self._cmass[nc] = p, vel, rho, sim.particle_mass
-                nc += 1
-            st.append(p, vel, sim.particle_mass, EMITTED)
-            placed += 1
-            self.storey = (self.storey + 1) % len(speeds)
-            self.angle = math.fmod(self.angle + v["emitter.angle_step"], 2.0 * math.pi)
-        if v["emitter.generation_step"] == 0:
+        generation = v["emitter.generation_step"]
+        rng = sim.rng
+        draws = rng.random(2 * due)
+        free = st.free_ids
+        reused = min(due, len(free))
+        if self._ids.size < reused:
+            self._ids = np.empty(2 * reused, dtype=np.int64)
+        ids = self._ids
+        for k in range(reused):
+            ids[k] = free[k]
+        a = st.arrays
+        groups = st.field_groups()
+        wpos, wpsi, wn = _NO_WALLS if sim.walls is None else (sim.walls.position, sim.walls.psi, sim.walls.n)
+        px, py, pz = v["emitter.position"]
+        placed, tried, self.storey, self.angle = _emit_due(
+            due, draws, ids, reused, st.next_id, st.n, a["position"], a["velocity"], a["density"], a["mass"], a["id"],
+            a["kind"], *groups, wpos, wpsi, wn, self._near, self._near_wall, self._cpos, self._cvel, self._crho,
+            self._cmass, self._cw, px, py, pz, np.asarray(v["emitter.speeds"], dtype=np.float64), self.storey,
+            self.angle, v["emitter.angle_step"], v["emitter.spread"], v["emitter.jitter"],
+            v["emitter.rate"] if generation == 0 else 0.0, self.backlog, dt, clearance,
+            clearance > 0.0 and sim.uses_grid, sim.particle_mass, sim.support, sim.kernel, v["fluid.rest_density"])
+        if tried < due and hasattr(rng.bit_generator, "advance"):  # give back the untried ones' draws
+            rng.bit_generator.advance(2 ** 128 - 2 * (due - tried))  # PCG64: back by that many (period 2^128)
+        for _ in range(min(placed, reused)):
+            free.popleft()
+        st.next_id += max(placed - reused, 0)
+        for name in st.ungrouped_fields():
+            a[name][st.n:st.n + placed] = 0
+        st.n += placed
+        if generation == 0:
             self.backlog -= placed
         sim.emitted += placed
         return placed
-
-    def lead(self, k: int, rate: float, dt: float) -> float:
-        """How long [s] before the step's end the k-th particle due in it (oldest first) left the nozzle:
-        when the backlog passed k + 1 (at most dt: one held back by the no-overlap rule leaves in this
-        step); 0 under the report's generation_step."""
-        if rate <= 0.0:
-            return 0.0
-        return min(max((self.backlog - (k + 1)) / rate, 0.0), dt)
-
-    def _blocked(self, px: float, py: float, pz: float, clearance: float, count: int, placed: int,
-                 lead: float) -> bool:
-        """Whether a particle leaving the nozzle p ``lead`` [s] ago had another within ``clearance`` [m] then."""
-        pool = self.sim.pool
-        a = pool.arrays
-        return _within(a["position"], a["velocity"], self._near, count, pool.n - placed, pool.n, px, py, pz,
-                       clearance, lead)

@@ -472,10 +472,7 @@ class Simulation:
         with self.timed("emission"):
             st, v = self.pool, self.values
             if self.emitter is not None:
-                rows = st.expired_rows(v["particles.lifetime"])
-                if rows.size:
-                    self.recycled += rows.size
-                    st.remove_rows(rows.copy())
+                self.recycled += st.retire_expired(v["particles.lifetime"])
             excess = st.n - v["particles.max_count"]
             if excess > 0:
                 self._retire_oldest(excess)
