@@ -24,7 +24,7 @@ from .density import NeighbourLists
 from .effects import EFFECTS
 from .emitters import FountainEmitter
 from .guard import StepGuard
-from .grid import UniformGrid, choose_reach
+from .grid import UniformGrid, choose_reach, row_span
 from .kernels import FASTMATH, KERNELS, LIGHT_PARALLEL_MIN, lattice_density_sum, slot
 from .scene import Scene, SceneError
 from .solvers import SOLVERS
@@ -178,6 +178,69 @@ def _closing_speed(pos, vel, n, nbr, count, bpos, wnbr, wall_count):
             row = max(row, closing * closing / max(d0 * d0 + d1 * d1 + d2 * d2, 1e-300))
         best = max(best, row)
     return math.sqrt(best)
+
+
+@njit(cache=True)
+def _unseen_step(pos, vel, n, cell, span, dims, reach, h, d_min, v_cut, bpos, bspan, dt):
+    """The longest step <= dt [s] in which no pair that is not yet a neighbour pair (r >= h) comes closer
+    than ``d_min`` [m], on straight paths at this step's velocities, counting the pairs in which a particle
+    is faster than ``v_cut`` [m/s] and lies within 2 h of the other (a fluid particle or a wall particle,
+    at rest). Pairs of slower particles, and pairs farther apart, are the caller's (``Simulation.choose_dt``).
+
+    The pair d(t) = d + t w (d = x_i - x_j, w = v_i - v_j) comes within d_min at the first root of
+    |w|^2 t^2 + 2 (d.w) t + r^2 - d_min^2, where it approaches (d.w < 0) and its closest approach is
+    nearer than d_min. Each fast particle walks the 5 x 5 rows of cells of 2 h around it (``reach``
+    cells of h / reach), each row in two spans (the cell table's window is 2 reach cells) that
+    share the middle cell: a pair may be tested twice, never missed. Serial: the fountain has
+    about a hundred particles that fast."""
+    ext = 2 * reach
+    plane = dims[0] * dims[1]
+    h2 = h * h
+    far2 = 4.0 * h2
+    dmin2 = d_min * d_min
+    vcut2 = v_cut * v_cut
+    best = dt
+    for i in range(n):
+        ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
+        if ui * ui + vi * vi + wi * wi <= vcut2:
+            continue
+        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+        c = cell[i]
+        cx = c % dims[0]
+        cy = (c // dims[0]) % dims[1]
+        cz = c // plane
+        for z in range(max(cz - ext, 0), min(cz + ext + 1, dims[2])):
+            for y in range(max(cy - ext, 0), min(cy + ext + 1, dims[1])):
+                for half in range(2):
+                    centre = cx - reach if half == 0 else cx + reach
+                    s, e = row_span(span, dims, centre, y, z, reach)
+                    for j in range(s, e):
+                        u = slot(j)
+                        best = _unseen_pair(xi - pos[u, 0], yi - pos[u, 1], zi - pos[u, 2], ui - vel[u, 0],
+                                            vi - vel[u, 1], wi - vel[u, 2], h2, far2, dmin2, best)
+                    s, e = row_span(bspan, dims, centre, y, z, reach)
+                    for b in range(s, e):
+                        u = slot(b)
+                        best = _unseen_pair(xi - bpos[u, 0], yi - bpos[u, 1], zi - bpos[u, 2], ui, vi, wi, h2, far2,
+                                            dmin2, best)
+    return best
+
+
+@njit(cache=True, inline="always")
+def _unseen_pair(d0, d1, d2, w0, w1, w2, h2, far2, dmin2, best):
+    """min(best, the time [s] at which the pair at offset d moving at w apart comes within sqrt(dmin2)),
+    for a pair with h^2 <= r^2 < far2 (else best: a neighbour, the particle itself, or too far)."""
+    r2 = d0 * d0 + d1 * d1 + d2 * d2
+    if r2 < h2 or r2 >= far2:
+        return best
+    dw = d0 * w0 + d1 * w1 + d2 * w2
+    if dw >= 0.0:
+        return best  # moving apart
+    ww = w0 * w0 + w1 * w1 + w2 * w2
+    disc = dw * dw - ww * (r2 - dmin2)
+    if disc <= 0.0:
+        return best  # passes no nearer than d_min
+    return min(best, (-dw - math.sqrt(disc)) / ww)
 
 
 @njit(cache=True, parallel=True)
@@ -408,8 +471,14 @@ class Simulation:
         ``time.step_speed: closing`` takes the fastest speed at which a neighbour pair closes in
         (fluid pairs, and wall neighbours at rest) instead: a pair moving apart or side by side changes
         no density (d rho_i/dt = sum_j m_j v_ij . grad W_ij), so jets leaving a nozzle and spray flying
-        apart are not held to the step of their speed. Every particle then keeps the lone particle's
-        bound, (support_factor - 1 - cfl) spacings a step, for the ones not yet its neighbours."""
+        apart are not held to the step of their speed. The pairs that are not yet neighbours keep what
+        the lone bound gives them, to end the step at least d_min = h - 2 lone apart (0.4 spacings at
+        CFL 0.8), but on their own paths (``_unseen_step``): a pair of particles each slower than
+        lone / dt closes in by at most 2 lone, a pair farther apart than 2 h by at most 2 h - d_min
+        while the fastest particle crosses h - d_min / 2, and each faster particle's pairs within 2 h
+        (fluid and wall) are followed along their straight paths. Holding every particle to the lone
+        bound instead held the DFSPH fountain at CFL 0.8 to 2.87 ms, its fresh jets' 7 m/s, where its
+        closing speeds allow 3.6 ms (docs/speed.md, *Twenty-fifth session*)."""
         v, st = self.values, self.pool
         dt = v["time.dt_max"]
         nl = self.neighbours
@@ -419,9 +488,11 @@ class Simulation:
                                        split)
         cfl = v["time.cfl"]
         lone = max(v["fluid.support_factor"] - 1.0 - cfl, cfl) * self.spacing  # [m] a step, unseen neighbours
-        if split and v["time.step_speed"] == "closing":
+        closing = split and v["time.step_speed"] == "closing"
+        if closing:
             a = st.arrays
-            vfree = max(vmax, vfree)
+            fastest = max(vmax, vfree)
+            vfree = 0.0  # the unseen pairs' bound follows
             vmax = _closing_speed(a["position"], a["velocity"], st.n, nl.nbr, nl.count, self.walls.position,
                                   nl.wall_nbr, nl.wall_count)
         if sound_speed + vmax > 0.0:
@@ -432,7 +503,15 @@ class Simulation:
             dt = min(dt, FORCE_FACTOR * math.sqrt(self.spacing / amax))
         for effect in self.effects:
             dt = min(dt, effect.max_dt())
-        return self._landing(min(dt, self._dt_limit))
+        dt = min(dt, self._dt_limit)
+        if closing and fastest > 0.0:
+            h = self.support
+            d_min = max(h - 2.0 * lone, 0.0)  # [m] how near the lone bound let two unseen particles come
+            dt = min(dt, (2.0 * h - d_min) / (2.0 * fastest))
+            g, a = self.grid, st.arrays
+            dt = _unseen_step(a["position"], a["velocity"], st.n, g.cell, g.span, g.dims, g.reach, h, d_min,
+                              lone / dt, self.walls.position, self.walls.span, dt)
+        return self._landing(dt)
 
     def _landing(self, dt: float) -> float:
         """The step an ``advance`` takes towards its end, ``_dt_land`` [s] away: the time left split evenly

@@ -325,23 +325,37 @@ def test_a_particle_without_neighbours_sets_the_step_by_its_own_reach():
         assert dt == pytest.approx(reach * s / 10.0, rel=rel), where
 
 
+GLIDE = {"name": "glide", "domain": {"min": [-1.0, -1.0, -1.0], "max": [1.0, 1.0, 1.0]}, "solver": "dfsph",
+         "fluid": {"spacing": 0.05}, "time": {"dt_max": 0.1},
+         "fluid_blocks": [{"type": "box", "min": [0.0, 0.0, 0.0], "max": [0.3, 0.3, 0.3]}]}
+
+
+def glide(rule: str) -> Simulation:
+    """A 0.3 m block of DFSPH water (spacing 0.05 m, support 0.1 m, cfl 0.4) in an empty box, with this
+    step's neighbours built and no acceleration: ``choose_dt`` is then the step the velocities set."""
+    sim = Simulation(Scene.from_dict({**GLIDE, "time": {"dt_max": 0.1, "step_speed": rule}}))
+    sim.update_neighbours()
+    sim.compute_density()
+    sim.pool.arrays["acceleration"][:sim.pool.n] = 0.0
+    return sim
+
+
 def test_the_closing_speed_rule_sizes_the_step_by_pairs_that_close_in():
-    """``time.step_speed: closing``: a block gliding as one at 5 m/s, whose pairs close in at no speed, may
-    move the lone particle's (support_factor - 1 - cfl) spacings a step, where the particle rule holds it
-    to cfl spacings; two of its particles driven at each other at 1 m/s each set cfl spacing / 2 m/s; a
-    block spreading out, every pair moving apart, gets the lone bound at its fastest particle's speed."""
-    block = {"name": "glide", "domain": {"min": [-1.0, -1.0, -1.0], "max": [1.0, 1.0, 1.0]}, "solver": "dfsph",
-             "fluid": {"spacing": 0.05}, "time": {"dt_max": 0.1},
-             "fluid_blocks": [{"type": "box", "min": [0.0, 0.0, 0.0], "max": [0.3, 0.3, 0.3]}]}
+    """``time.step_speed: closing``: a block gliding as one at 5 m/s, whose pairs close in at no speed, is
+    held only so that pairs farther apart than 2 h end at least d_min = h - 2 lone apart (lone: the
+    (support_factor - 1 - cfl) spacings a particle without neighbours may move), (2 h - d_min) / 2 / 5 m/s,
+    where the particle rule holds it to cfl spacings; two of its particles driven at each other at 1 m/s
+    each set cfl spacing / 2 m/s; a block spreading out, every pair moving apart, only that bound at its
+    fastest particle's speed (here dt_max)."""
     s, cfl, sf = 0.05, 0.4, 2.0
-    for rule, reach in (("particle", cfl), ("closing", sf - 1.0 - cfl)):
-        sim = Simulation(Scene.from_dict({**block, "time": {"dt_max": 0.1, "step_speed": rule}}))
-        sim.update_neighbours()
-        sim.compute_density()
+    h, lone = sf * s, (sf - 1.0 - cfl) * s
+    d_min = h - 2.0 * lone
+    for rule in ("particle", "closing"):
+        sim = glide(rule)
         a, n = sim.pool.arrays, sim.pool.n
         a["velocity"][:n] = [5.0, 0.0, 0.0]
-        a["acceleration"][:n] = 0.0
-        assert sim.choose_dt(0.0) == pytest.approx(reach * s / 5.0, rel=1e-12), rule
+        glide_dt = cfl * s / 5.0 if rule == "particle" else (2.0 * h - d_min) / (2.0 * 5.0)
+        assert sim.choose_dt(0.0) == pytest.approx(glide_dt, rel=1e-12), rule
         i = int(np.argmin(np.linalg.norm(a["position"][:n] - [0.15, 0.15, 0.15], axis=1)))
         j = int(sim.neighbours.nbr[i, 0])
         d = (a["position"][j] - a["position"][i]) / np.linalg.norm(a["position"][j] - a["position"][i])
@@ -351,4 +365,41 @@ def test_the_closing_speed_rule_sizes_the_step_by_pairs_that_close_in():
         assert sim.choose_dt(0.0) == pytest.approx(expected, rel=1e-9), rule
         a["velocity"][:n] = 2.0 * (a["position"][:n] - [0.15, 0.15, 0.15])  # spreading out: no pair closes in
         fastest = np.linalg.norm(a["velocity"][:n], axis=1).max()
-        assert sim.choose_dt(0.0) == pytest.approx(reach * s / fastest, rel=1e-9), rule
+        spread_dt = cfl * s / fastest if rule == "particle" else min(0.1, (2.0 * h - d_min) / (2.0 * fastest))
+        assert sim.choose_dt(0.0) == pytest.approx(spread_dt, rel=1e-9), rule
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.02, 0.05])
+def test_closing_speeds_follow_pairs_that_are_not_yet_neighbours(offset):
+    """Two particles flying at each other at 10 m/s each from 1.5 h apart, away from the water, have no
+    neighbours: with closing speeds the step ends where they would come within d_min = h - 2 lone of each
+    other on their straight paths (head on: (1.5 h - d_min) / 20 m/s, past the lone bound's lone / 10
+    m/s), later for a pair passing side by side ``offset`` apart (its closest approach), and not at all
+    for one passing farther than d_min apart (the bound of pairs beyond 2 h, (2 h - d_min) / 20 m/s);
+    every unseen pair of the block keeps at least d_min over that step (checked pair by pair)."""
+    s, cfl, sf = 0.05, 0.4, 2.0
+    h, lone = sf * s, (sf - 1.0 - cfl) * s
+    d_min = h - 2.0 * lone
+    sim = glide("closing")
+    a, n = sim.pool.arrays, sim.pool.n
+    a["velocity"][:n] = 0.0
+    i, j = 0, 1
+    a["position"][i] = [-0.6, 0.0, 0.0]
+    a["position"][j] = [-0.6 + 1.5 * h, offset, 0.0]
+    a["velocity"][i], a["velocity"][j] = [10.0, 0.0, 0.0], [-10.0, 0.0, 0.0]
+    sim.update_neighbours()
+    sim.compute_density()
+    a = sim.pool.arrays
+    dt = sim.choose_dt(0.0)
+    far = (2.0 * h - d_min) / 20.0
+    if offset < d_min:  # they would come within d_min: where, on x(t) = 1.5 h - 20 t, x^2 + offset^2 = d_min^2
+        expected = (1.5 * h - np.sqrt(d_min ** 2 - offset ** 2)) / 20.0
+    else:
+        expected = far
+    assert dt == pytest.approx(min(expected, far), rel=1e-9)
+    assert dt > lone / 10.0
+    x, v = a["position"][:n], a["velocity"][:n]
+    for t in np.linspace(0.0, dt, 11):
+        gap = np.linalg.norm((x + t * v)[:, None] - (x + t * v)[None], axis=2)
+        unseen = np.linalg.norm(x[:, None] - x[None], axis=2) >= h
+        assert gap[unseen].min() >= d_min * (1 - 1e-9)

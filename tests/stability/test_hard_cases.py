@@ -115,12 +115,27 @@ def test_30_m_s_jet_into_a_shallow_basin(solver, step_speed):
 
 
 # ------------------------------------------------------------------------------ 3. stiff fluid, huge steps
+def unseen_approach(d: np.ndarray, w: np.ndarray, d_min: float) -> np.ndarray:
+    """For pairs at offsets d moving apart at w (rows), the time [s] at which each would come within d_min
+    on its straight path (inf where it never does)."""
+    dw = np.einsum("ij,ij->i", d, w)
+    ww = np.einsum("ij,ij->i", w, w)
+    disc = dw * dw - ww * (np.einsum("ij,ij->i", d, d) - d_min * d_min)
+    hits = (dw < 0.0) & (disc > 0.0)
+    out = np.full(len(d), np.inf)
+    out[hits] = (-dw[hits] - np.sqrt(disc[hits])) / ww[hits]
+    return out
+
+
 def controller_bound(sim) -> float:
     """The CFL bound of the next step [s], from the state before it: cfl spacings at c + the fastest
-    particle that has a neighbour, and (support_factor - 1 - cfl) spacings (at least cfl) at the
+    particle that has a neighbour, and (support_factor - 1 - cfl) spacings (at least cfl; ``lone``) at the
     fastest that has none (``Simulation.choose_dt``), counted on the neighbours the step will find; with
-    ``time.step_speed: closing``, cfl spacings at c + the fastest closing speed of a fluid or wall pair and
-    the lone bound at the fastest particle."""
+    ``time.step_speed: closing``, cfl spacings at c + the fastest closing speed of a fluid or wall pair,
+    and for the pairs that are not yet neighbours, found here by a k-d tree: none within 2 h comes within
+    d_min = h - 2 lone on its straight path, and (2 h - d_min) / 2 at the fastest particle's speed."""
+    from scipy.spatial import cKDTree
+
     refresh_density(sim)  # the neighbours of these positions, as the step finds them again
     c, cfl, s = sim.solver.sound_speed(), sim.get("time.cfl"), sim.spacing
     n, nl = sim.pool.n, sim.neighbours
@@ -128,9 +143,11 @@ def controller_bound(sim) -> float:
     free = (nl.count[:n] == 0) & (nl.wall_count[:n] == 0)
     vmax = float(speed[~free].max()) if (~free).any() else 0.0
     vfree = float(speed[free].max()) if free.any() else 0.0
-    if sim.get("time.step_speed") == "closing":  # the fastest pair closing in; every particle the lone bound
+    lone = max(sim.get("fluid.support_factor") - 1 - cfl, cfl) * s
+    unseen = math.inf
+    if sim.get("time.step_speed") == "closing":  # the fastest pair closing in, and the pairs not yet neighbours
         x, v = sim.pool.arrays["position"][:n], sim.pool.arrays["velocity"][:n]
-        vfree, vmax = float(speed.max()), 0.0
+        vmax = 0.0
         for rows, counts, xj, vj in ((nl.nbr, nl.count[:n], x, v), (nl.wall_nbr, nl.wall_count[:n],
                                                                      sim.walls.position, None)):
             i = np.repeat(np.arange(n), counts)
@@ -139,10 +156,23 @@ def controller_bound(sim) -> float:
             dot = np.einsum("ij,ij->i", v[i] - (0.0 if vj is None else v[j]), d)
             close = -dot / np.linalg.norm(d, axis=1)
             vmax = max(vmax, float(close.max()) if close.size else 0.0)
+        h = sim.support
+        d_min = max(h - 2.0 * lone, 0.0)
+        if speed.max() > 0.0:
+            unseen = (2.0 * h - d_min) / (2.0 * float(speed.max()))
+        tree = cKDTree(x)
+        pairs = tree.query_pairs(2.0 * h, output_type="ndarray")
+        walls = tree.sparse_distance_matrix(cKDTree(sim.walls.position), 2.0 * h, output_type="ndarray")
+        for d, w in ((x[pairs[:, 0]] - x[pairs[:, 1]], v[pairs[:, 0]] - v[pairs[:, 1]]),
+                     (x[walls["i"]] - sim.walls.position[walls["j"]], v[walls["i"]])):
+            far = np.linalg.norm(d, axis=1) >= h
+            if far.any():
+                unseen = min(unseen, float(unseen_approach(d[far], w[far], d_min).min()))
+        vfree = 0.0
     bound = cfl * s / (c + vmax) if c + vmax > 0 else math.inf
     if vfree > 0:
-        bound = min(bound, max(sim.get("fluid.support_factor") - 1 - cfl, cfl) * s / vfree)
-    return bound
+        bound = min(bound, lone / vfree)
+    return min(bound, unseen)
 
 
 @pytest.mark.parametrize("solver", ["wcsph"])  # stiffness is WCSPH's; DFSPH is incompressible
