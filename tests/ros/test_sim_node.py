@@ -256,6 +256,22 @@ def test_a_guard_pause_is_reported_in_stats_and_reset_goes_on(start_sim, ros, tm
     assert proc.alive()
 
 
+def test_the_real_time_params_file(start_sim, ros):
+    """``fountain_sim/config/fountain_realtime.yaml``, the README's real-time fountain: DFSPH at CFL 0.8
+    with closing speeds, and it runs (the clouds' real-time factor is the benchmark's, not a test's)."""
+    proc = start_sim("--params-file", str(ROOT / "fountain_sim/config/fountain_realtime.yaml"))
+    assert ros.get_param(NODE, "solver") == "dfsph"
+    assert ros.get_param(NODE, "time.cfl") == 0.8
+    assert ros.get_param(NODE, "time.dt_max") == 0.004
+    assert ros.get_param(NODE, "time.step_speed") == "closing"
+    assert ros.get_param(NODE, "threads") == 2
+    stats = ros.collect(SimStats, STATS_TOPIC, RELIABLE)
+    assert ros.spin_until(lambda: stats and stats[-1].solver == "dfsph" and stats[-1].step > 50, timeout=60), \
+        proc.log()
+    assert not stats[-1].guard_paused and stats[-1].rollbacks == 0
+    assert proc.stop() == 0
+
+
 def test_params_file_and_clean_stop(start_sim, ros, tmp_path):
     example = ROOT / "fountain_sim/config/fountain_sim.yaml"
     proc = start_sim("--params-file", str(example), "-p", "scene:=fountain", "-p", "emitter.rate:=250")
