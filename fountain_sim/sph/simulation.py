@@ -180,7 +180,11 @@ def _closing_speed(pos, vel, n, nbr, count, bpos, wnbr, wall_count):
     return math.sqrt(best)
 
 
-@njit(cache=True)
+#: blocks of particles ``_unseen_step`` takes its minimum over apart
+_UNSEEN_BLOCKS = 64
+
+
+@njit(cache=True, parallel=True)
 def _unseen_step(pos, vel, n, cell, span, dims, reach, h, d_min, v_cut, bpos, bspan, dt):
     """The longest step <= dt [s] in which no pair that is not yet a neighbour pair (r >= h) comes closer
     than ``d_min`` [m], on straight paths at this step's velocities, counting the pairs in which a particle
@@ -191,45 +195,52 @@ def _unseen_step(pos, vel, n, cell, span, dims, reach, h, d_min, v_cut, bpos, bs
     |w|^2 t^2 + 2 (d.w) t + r^2 - d_min^2, where it approaches (d.w < 0) and its closest approach is
     nearer than d_min. Each fast particle walks the 5 x 5 rows of cells of 2 h around it (``reach``
     cells of h / reach), each row in two spans (the cell table's window is 2 reach cells) that
-    share the middle cell: a pair may be tested twice, never missed. Serial: the fountain has
-    about a hundred particles that fast."""
+    share the middle cell: a pair may be tested twice, never missed. The fountain has about a hundred
+    particles that fast; a block gliding fast may have all of them so, hence blocks of particles in
+    parallel (the minimum does not depend on their order)."""
     ext = 2 * reach
     plane = dims[0] * dims[1]
     h2 = h * h
     far2 = 4.0 * h2
     dmin2 = d_min * d_min
     vcut2 = v_cut * v_cut
-    best = dt
-    for i in range(n):
-        ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
-        if ui * ui + vi * vi + wi * wi <= vcut2:
-            continue
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        c = cell[i]
-        cx = c % dims[0]
-        cy = (c // dims[0]) % dims[1]
-        cz = c // plane
-        for z in range(max(cz - ext, 0), min(cz + ext + 1, dims[2])):
-            for y in range(max(cy - ext, 0), min(cy + ext + 1, dims[1])):
-                for half in range(2):
-                    centre = cx - reach if half == 0 else cx + reach
-                    s, e = row_span(span, dims, centre, y, z, reach)
-                    for j in range(s, e):
-                        u = slot(j)
-                        best = _unseen_pair(xi - pos[u, 0], yi - pos[u, 1], zi - pos[u, 2], ui - vel[u, 0],
-                                            vi - vel[u, 1], wi - vel[u, 2], h2, far2, dmin2, best)
-                    s, e = row_span(bspan, dims, centre, y, z, reach)
-                    for b in range(s, e):
-                        u = slot(b)
-                        best = _unseen_pair(xi - bpos[u, 0], yi - bpos[u, 1], zi - bpos[u, 2], ui, vi, wi, h2, far2,
-                                            dmin2, best)
-    return best
+    blocks = min(_UNSEEN_BLOCKS, max(n, 1))
+    size = (n + blocks - 1) // blocks
+    bests = np.full(blocks, dt)
+    for q in prange(blocks):
+        best = dt
+        for i in range(q * size, min(n, (q + 1) * size)):
+            ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
+            if ui * ui + vi * vi + wi * wi <= vcut2:
+                continue
+            xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+            c = cell[i]
+            cx = c % dims[0]
+            cy = (c // dims[0]) % dims[1]
+            cz = c // plane
+            for z in range(max(cz - ext, 0), min(cz + ext + 1, dims[2])):
+                for y in range(max(cy - ext, 0), min(cy + ext + 1, dims[1])):
+                    for half in range(2):
+                        centre = cx - reach if half == 0 else cx + reach
+                        s, e = row_span(span, dims, centre, y, z, reach)
+                        for j in range(s, e):
+                            u = slot(j)
+                            best = _unseen_pair(xi - pos[u, 0], yi - pos[u, 1], zi - pos[u, 2], ui - vel[u, 0],
+                                                vi - vel[u, 1], wi - vel[u, 2], h2, far2, dmin2, best)
+                        s, e = row_span(bspan, dims, centre, y, z, reach)
+                        for b in range(s, e):
+                            u = slot(b)
+                            best = _unseen_pair(xi - bpos[u, 0], yi - bpos[u, 1], zi - bpos[u, 2], ui, vi, wi, h2,
+                                                far2, dmin2, best)
+        bests[q] = best
+    return bests.min()
 
 
 @njit(cache=True, inline="always")
 def _unseen_pair(d0, d1, d2, w0, w1, w2, h2, far2, dmin2, best):
-    """min(best, the time [s] at which the pair at offset d moving at w apart comes within sqrt(dmin2)),
-    for a pair with h^2 <= r^2 < far2 (else best: a neighbour, the particle itself, or too far)."""
+    """min(best, the time [s] at which the pair at offset d = x_i - x_j, with relative velocity w = v_i - v_j,
+    comes within sqrt(dmin2)), for a pair with h^2 <= r^2 < far2 (else best: a neighbour, the particle
+    itself, or too far)."""
     r2 = d0 * d0 + d1 * d1 + d2 * d2
     if r2 < h2 or r2 >= far2:
         return best
