@@ -40,7 +40,7 @@ from numba import njit
 
 from ..settings import Setting
 from .kernels import kernel_w
-from .state import EMITTED
+from .state import EMITTED, init_row
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulation import Simulation
@@ -109,20 +109,6 @@ def _place_density(cpos, cvel, crho, cmass, nc, wpos, wpsi, wrows, nw, px, py, p
 _NO_WALLS = (np.zeros((0, 3)), np.zeros(0), 0)
 
 
-@njit(cache=True, inline="always")
-def _zero_row(i, rows, real, ints, bytes_):
-    """Row i of every field of the four groups (``ParticleState.field_groups``) set to 0."""
-    for f in range(len(rows)):
-        for c in range(rows[f].shape[1]):
-            rows[f][i, c] = 0.0
-    for f in range(len(real)):
-        real[f][i] = 0.0
-    for f in range(len(ints)):
-        ints[f][i] = 0
-    for f in range(len(bytes_)):
-        bytes_[f][i] = 0
-
-
 @njit(cache=True)
 def _emit_due(due, draws, ids, reused, next_id, n, pos, vel, density, mass, pid, pkind, rows, real, ints, bytes_,
               wpos, wpsi, wn, near, near_wall, cpos, cvel, crho, cmass, cw, px, py, pz, speeds, storey, angle,
@@ -132,9 +118,10 @@ def _emit_due(due, draws, ids, reused, next_id, n, pos, vel, density, mass, pid,
     placed ones and the one the no-overlap rule held back, where it stopped), and the emitter's next
     storey and angle. Particle k takes the uniform draws -1 + 2 draws[2k] and -1 + 2 draws[2k + 1] (what
     ``rng.uniform(-1, 1)`` makes of the same doubles), the id ids[k] for k < ``reused`` and then
-    next_id, next_id + 1, ..., and 0 in every other field. It starts where it would be had it left
-    ``lead`` [s] before the step's end, when the backlog passed k + 1 (at most dt: one held back by the
-    no-overlap rule leaves in this step; 0 under the report's generation_step, ``rate`` 0)."""
+    next_id, next_id + 1, ..., and 0 in every other field (``state.init_row``). It starts where it would
+    be had it left ``lead`` [s] before the step's end, when the backlog passed k + 1 (at most dt: one
+    held back by the no-overlap rule leaves in this step; 0 under the report's generation_step, ``rate``
+    0)."""
     travel = dt * (speeds.max() + spread + jitter)
     reach = max(clearance, h if dense else 0.0) + travel
     count = _near(pos, n, px, py, pz, reach, near)
@@ -171,13 +158,8 @@ def _emit_due(due, draws, ids, reused, next_id, n, pos, vel, density, mass, pid,
             crho[nc] = rho
             cmass[nc] = m
             nc += 1
-        i = n + placed
-        _zero_row(i, rows, real, ints, bytes_)
-        pos[i, 0], pos[i, 1], pos[i, 2] = x, y, z
-        vel[i, 0], vel[i, 1], vel[i, 2] = vx, vy, vz
-        mass[i] = m
-        pid[i] = ids[placed] if placed < reused else next_id + placed - reused
-        pkind[i] = EMITTED
+        init_row(n + placed, rows, real, ints, bytes_, pos, vel, mass, pid, pkind, x, y, z, vx, vy, vz, m,
+                 ids[placed] if placed < reused else next_id + placed - reused, EMITTED)
         placed += 1
         storey = (storey + 1) % speeds.size
         angle = np.fmod(angle + angle_step, 2.0 * math.pi)

@@ -83,6 +83,31 @@ def _gather_groups(order, n, rows_src, rows_dst, real_src, real_dst, int_src, in
             _copy_row(slot(order[k]), k, rows_src, rows_dst, real_src, real_dst, int_src, int_dst, byte_src, byte_dst)
 
 
+@njit(cache=True, inline="always")
+def init_row(i, rows, real, ints, bytes_, pos, vel, mass, pid, pkind, x, y, z, vx, vy, vz, m, ident, kind):
+    """Row i as a new particle: every field of the four groups (``ParticleState.field_groups``) 0, then its
+    position, velocity, mass, id and kind (``ParticleState.append``, and the emitter's compiled placement)."""
+    for f in range(len(rows)):
+        for c in range(rows[f].shape[1]):
+            rows[f][i, c] = 0.0
+    for f in range(len(real)):
+        real[f][i] = 0.0
+    for f in range(len(ints)):
+        ints[f][i] = 0
+    for f in range(len(bytes_)):
+        bytes_[f][i] = 0
+    pos[i, 0], pos[i, 1], pos[i, 2] = x, y, z
+    vel[i, 0], vel[i, 1], vel[i, 2] = vx, vy, vz
+    mass[i] = m
+    pid[i] = ident
+    pkind[i] = kind
+
+
+@njit(cache=True)
+def _append_row(i, rows, real, ints, bytes_, pos, vel, mass, pid, pkind, x, y, z, vx, vy, vz, m, ident, kind):
+    init_row(i, rows, real, ints, bytes_, pos, vel, mass, pid, pkind, x, y, z, vx, vy, vz, m, ident, kind)
+
+
 @njit(cache=True)
 def _removal_moves(remove_sorted_desc, n, src, dst):
     """Plan swap-with-last removal; returns (number of moves, new n). Rows src[k] -> dst[k]."""
@@ -306,18 +331,11 @@ class ParticleState:
             raise IndexError("particle pool full")
         pid = self.free_ids.popleft() if self.free_ids else self._new_id()
         a = self.arrays
-        a["position"][i] = position
-        a["velocity"][i] = velocity
-        a["acceleration"][i] = 0.0
-        a["density"][i] = 0.0
-        a["pressure"][i] = 0.0
-        a["mass"][i] = mass
-        a["age"][i] = 0.0
-        a["id"][i] = pid
-        a["kind"][i] = kind
-        for name in self._spec:
-            if name not in self.BASE_FIELDS:
-                a[name][i] = 0
+        (x, y, z), (vx, vy, vz) = position, velocity
+        _append_row(i, *self.field_groups(), a["position"], a["velocity"], a["mass"], a["id"], a["kind"], float(x),
+                    float(y), float(z), float(vx), float(vy), float(vz), float(mass), int(pid), int(kind))
+        for name in self.ungrouped_fields():
+            a[name][i] = 0
         self.n = i + 1
         return i
 
