@@ -483,13 +483,15 @@ class Simulation:
         (fluid pairs, and wall neighbours at rest) instead: a pair moving apart or side by side changes
         no density (d rho_i/dt = sum_j m_j v_ij . grad W_ij), so jets leaving a nozzle and spray flying
         apart are not held to the step of their speed. The pairs that are not yet neighbours keep what
-        the lone bound gives them, to end the step at least d_min = h - 2 lone apart (0.4 spacings at
-        CFL 0.8), but on their own paths (``_unseen_step``): a pair of particles each slower than
-        lone / dt closes in by at most 2 lone, a pair farther apart than 2 h by at most 2 h - d_min
-        while the fastest particle crosses h - d_min / 2, and each faster particle's pairs within 2 h
-        (fluid and wall) are followed along their straight paths. Holding every particle to the lone
-        bound instead held the DFSPH fountain at CFL 0.8 to 2.87 ms, its fresh jets' 7 m/s, where its
-        closing speeds allow 3.6 ms (docs/speed.md, *Twenty-fifth session*)."""
+        the lone bound gave a particle without neighbours coming at one at rest: they end the step at
+        least d_min = h - lone apart (1.2 spacings at CFL 0.8; two such particles coming at each other
+        it let come to h - 2 lone), each pair on its own path (``_unseen_step``): a pair of particles
+        each slower than lone / (2 dt) closes in by at most lone, a pair farther apart than 2 h by at
+        most 2 h - d_min while the fastest particle crosses (2 h - d_min) / 2, and each faster
+        particle's pairs within 2 h (fluid and wall) are followed along their straight paths. Holding
+        every particle to the lone bound instead held the DFSPH fountain at CFL 0.8 to 2.87 ms, its
+        fresh jets' 7 m/s, where its closing speeds allow 3.6 ms (docs/speed.md, *Twenty-fifth
+        session*)."""
         v, st = self.values, self.pool
         dt = v["time.dt_max"]
         nl = self.neighbours
@@ -517,11 +519,11 @@ class Simulation:
         dt = min(dt, self._dt_limit)
         if closing and fastest > 0.0:
             h = self.support
-            d_min = max(h - 2.0 * lone, 0.0)  # [m] how near the lone bound let two unseen particles come
+            d_min = max(h - lone, 0.0)  # [m] how near the lone bound let a particle come to one at rest
             dt = min(dt, (2.0 * h - d_min) / (2.0 * fastest))
             g, a = self.grid, st.arrays
             dt = _unseen_step(a["position"], a["velocity"], st.n, g.cell, g.span, g.dims, g.reach, h, d_min,
-                              lone / dt, self.walls.position, self.walls.span, dt)
+                              0.5 * (h - d_min) / dt, self.walls.position, self.walls.span, dt)
         return self._landing(dt)
 
     def _landing(self, dt: float) -> float:

@@ -342,14 +342,14 @@ def glide(rule: str) -> Simulation:
 
 def test_the_closing_speed_rule_sizes_the_step_by_pairs_that_close_in():
     """``time.step_speed: closing``: a block gliding as one at 5 m/s, whose pairs close in at no speed, is
-    held only so that pairs farther apart than 2 h end at least d_min = h - 2 lone apart (lone: the
+    held only so that pairs farther apart than 2 h end at least d_min = h - lone apart (lone: the
     (support_factor - 1 - cfl) spacings a particle without neighbours may move), (2 h - d_min) / 2 / 5 m/s,
     where the particle rule holds it to cfl spacings; two of its particles driven at each other at 1 m/s
     each set cfl spacing / 2 m/s; a block spreading out, every pair moving apart, only that bound at its
     fastest particle's speed (here dt_max)."""
     s, cfl, sf = 0.05, 0.4, 2.0
     h, lone = sf * s, (sf - 1.0 - cfl) * s
-    d_min = h - 2.0 * lone
+    d_min = h - lone
     for rule in ("particle", "closing"):
         sim = glide(rule)
         a, n = sim.pool.arrays, sim.pool.n
@@ -369,17 +369,17 @@ def test_the_closing_speed_rule_sizes_the_step_by_pairs_that_close_in():
         assert sim.choose_dt(0.0) == pytest.approx(spread_dt, rel=1e-9), rule
 
 
-@pytest.mark.parametrize("offset", [0.0, 0.02, 0.05])
+@pytest.mark.parametrize("offset", [0.0, 0.03, 0.06, 0.08])
 def test_closing_speeds_follow_pairs_that_are_not_yet_neighbours(offset):
     """Two particles flying at each other at 10 m/s each from 1.5 h apart, away from the water, have no
-    neighbours: with closing speeds the step ends where they would come within d_min = h - 2 lone of each
+    neighbours: with closing speeds the step ends where they would come within d_min = h - lone of each
     other on their straight paths (head on: (1.5 h - d_min) / 20 m/s, past the lone bound's lone / 10
     m/s), later for a pair passing side by side ``offset`` apart (its closest approach), and not at all
     for one passing farther than d_min apart (the bound of pairs beyond 2 h, (2 h - d_min) / 20 m/s);
     every unseen pair of the block keeps at least d_min over that step (checked pair by pair)."""
     s, cfl, sf = 0.05, 0.4, 2.0
     h, lone = sf * s, (sf - 1.0 - cfl) * s
-    d_min = h - 2.0 * lone
+    d_min = h - lone
     sim = glide("closing")
     a, n = sim.pool.arrays, sim.pool.n
     a["velocity"][:n] = 0.0

@@ -133,7 +133,7 @@ def controller_bound(sim) -> float:
     fastest that has none (``Simulation.choose_dt``), counted on the neighbours the step will find; with
     ``time.step_speed: closing``, cfl spacings at c + the fastest closing speed of a fluid or wall pair,
     and for the pairs that are not yet neighbours, found here by a k-d tree: none within 2 h comes within
-    d_min = h - 2 lone on its straight path, and (2 h - d_min) / 2 at the fastest particle's speed."""
+    d_min = h - lone on its straight path, and (2 h - d_min) / 2 at the fastest particle's speed."""
     from scipy.spatial import cKDTree
 
     refresh_density(sim)  # the neighbours of these positions, as the step finds them again
@@ -157,7 +157,7 @@ def controller_bound(sim) -> float:
             close = -dot / np.linalg.norm(d, axis=1)
             vmax = max(vmax, float(close.max()) if close.size else 0.0)
         h = sim.support
-        d_min = max(h - 2.0 * lone, 0.0)
+        d_min = max(h - lone, 0.0)
         if speed.max() > 0.0:
             unseen = (2.0 * h - d_min) / (2.0 * float(speed.max()))
         tree = cKDTree(x)
