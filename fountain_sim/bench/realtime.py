@@ -16,6 +16,9 @@ round with the median factor (the lower of the two middle ones for an even R): t
 same settings ran at 0.67-0.88 x real time in five launches within twelve minutes (fourteenth session).
 
 ``--engine`` times the engine alone on each count, and prints what sizes its step (``step_limits``).
+``--engine-after`` times it after each round too, in this process on the same fountain (300 steps after
+one lifetime): the machine's speed varies by up to 2x from minute to minute here (docs/speed.md), so
+each round's factor stands beside what the engine alone reached in the same minute.
 
 Start-up. With the compile cache warm (a first launch warms it), the wall time from launching the
 node to the first cloud arriving on ``/fountain/particles``.
@@ -215,12 +218,13 @@ def realtime_run(listener: Listener, count: int, solver: str | None, threads: in
 
 
 def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, cfl: float | None = None,
-               emit: bool = True, step_speed: str | None = None) -> dict:
+               emit: bool = True, step_speed: str | None = None, limits: bool = True) -> dict:
     """The engine alone (no node, no ROS) on the same fountain: after one lifetime, ``steps`` steps
     timed in this process; ms per step, mean dt, the real-time factor it could reach and the stages,
     particles emitted per simulated second, and at the end how many particles were emitted ones and how
     many had no fluid or wall neighbour; then what sizes its step (``step_limits``).
-    ``emit=False``: the same basin water with the emitter at rate 0 (what the spray costs is the rest)."""
+    ``emit=False``: the same basin water with the emitter at rate 0 (what the spray costs is the rest);
+    ``limits=False``: no ``step_limits``."""
     import numba
 
     from fountain_sim.sph import Scene, Simulation
@@ -244,7 +248,7 @@ def engine_run(count: int, solver: str | None, threads: int, steps: int = 500, c
            "emitted": int((sim.pool.arrays["kind"][:n] == EMITTED).sum()),
            "isolated": int(((nl.count[:n] == 0) & (nl.wall_count[:n] == 0)).sum()),
            "emitted_per_s": (sim.stats()["emitted"] - e0) / (sim.time - s0)}
-    if nl is not None:
+    if nl is not None and limits:
         out["limits"] = step_limits(sim, max(steps // 5, 20))
     return out
 
@@ -300,6 +304,7 @@ def median_run(runs: list[dict]) -> dict:
     round's factor in ``round_factors`` (in the order run)."""
     row = dict(middle_round(runs, "factor"))
     row["round_factors"] = [r["factor"] for r in runs]
+    row["round_engine"] = [r["engine_factor"] for r in runs if "engine_factor" in r]
     return row
 
 
@@ -338,6 +343,8 @@ def main(argv: list[str]) -> int:
                         "judged by the round with the median factor")
     parser.add_argument("--engine", action="store_true", help="time the engine alone on each count instead "
                         "(no node, no bridge): ms per step, dt, the factor it could reach, per-stage ms")
+    parser.add_argument("--engine-after", action="store_true", help="after each round, time the engine alone on the "
+                        "same fountain in this process (no node, no bridge): what the machine gave in that minute")
     parser.add_argument("--no-emitter", action="store_true", help="with --engine: the same basin water with the "
                         "emitter at rate 0, so what the emitted water costs is the difference")
     parser.add_argument("--quick", action="store_true", help="one small count, a 2 s window, one start-up")
@@ -349,6 +356,8 @@ def main(argv: list[str]) -> int:
         (f", step speed {args.step_speed}" if args.step_speed else "")
     if args.no_emitter and not args.engine:
         parser.error("--no-emitter needs --engine")
+    if args.engine_after and args.engine:
+        parser.error("--engine-after goes with the node's rounds, not with --engine")
     from fountain_sim.sph import Scene
 
     rate = Scene.load("fountain").values["emitter.rate"]  # [particles/s], the same in every count's fountain
@@ -399,9 +408,15 @@ def main(argv: list[str]) -> int:
                 except RuntimeError as e:
                     print(f"{count:>6} failed: {e}")
                     return None
+                if args.engine_after:
+                    runs[-1]["engine_factor"] = engine_run(count, args.solver, args.threads, steps=300, cfl=args.cfl,
+                                                           step_speed=args.step_speed, limits=False)["factor"]
             r = median_run(runs)
             rows.append(r)
-            each = f"  (rounds {joined(r['round_factors'], 3)})" if len(runs) > 1 else ""
+            each = f"rounds {joined(r['round_factors'], 3)}" if len(runs) > 1 else ""
+            if r["round_engine"]:
+                each += ("; " if each else "") + f"engine alone after each {joined(r['round_engine'], 3)}"
+            each = f"  ({each})" if each else ""
             print(f"{count:>6} {r['particles']:>6} {r['initial']:>8} {r['factor']:>12.3f} {r['factor_min']:>10.3f} "
                   f"{r['cloud_hz']:>9.1f} {r['emitted_per_s']:>9.0f}  {'yes' if r['holds'] else 'no'}{each}")
             return r
@@ -438,11 +453,13 @@ def main(argv: list[str]) -> int:
                  + "; "
                  f"{load_line(' at the end')}):", "",
                  f"| particles alive | sim s / wall s | clouds Hz | emitted per sim s (scene: {rate:g}) | holds |"
-                 + (" each round's sim s / wall s |" if args.rounds > 1 else ""),
-                 "|---|---|---|---|---|" + ("---|" if args.rounds > 1 else "")]
+                 + (" each round's sim s / wall s |" if args.rounds > 1 else "")
+                 + (" the engine alone after each round (sim s / wall s) |" if args.engine_after else ""),
+                 "|---|---|---|---|---|" + ("---|" if args.rounds > 1 else "") + ("---|" if args.engine_after else "")]
         lines += [f"| {r['particles']} | {r['factor']:.3f} | {r['cloud_hz']:.1f} | {r['emitted_per_s']:.0f} | "
                   f"{'yes' if r['holds'] else 'no'} |"
                   + (f" {joined(r['round_factors'], 3)} |" if args.rounds > 1 else "")
+                  + (f" {joined(r['round_engine'], 3)} |" if args.engine_after else "")
                   for r in rows]
         lines += ["", f"- {summary}", f"- start-up, launch to first cloud (cache warm): {starts[-1]:.2f} s"]
         cfl = (f"-cfl{args.cfl:g}" if args.cfl is not None else "") + (f"-{args.step_speed}" if args.step_speed else "")

@@ -108,6 +108,28 @@ def test_realtime_quick_runs_node_and_bridge():
     assert float(found.group(1)) == min(float(found.group(4)), float(found.group(5))), text
 
 
+def test_realtime_engine_after_each_round_stands_beside_the_round():
+    """``--engine-after``: each round's factor, then the engine alone on the same fountain after it (the
+    machine's speed in that minute); the row still the median round's."""
+    text = bench("realtime", "--quick", "--threads", "1", "--rounds", "2", "--solver", "dfsph", "--cfl", "0.8",
+                 "--engine-after", timeout=400.0)
+    found = re.search(rf"^\s+3000\s+{NUMBER}\s+{NUMBER}\s+({NUMBER})\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+(yes|no)"
+                      rf"  \(rounds ({NUMBER}) / ({NUMBER}); engine alone after each ({NUMBER}) / ({NUMBER})\)$",
+                      text, re.M)
+    assert found, text
+    assert float(found.group(1)) == min(float(found.group(3)), float(found.group(4))), text
+    assert float(found.group(5)) > 0 and float(found.group(6)) > 0, text
+
+
+def test_realtime_engine_after_is_refused_with_engine(capsys):
+    from fountain_sim.bench import realtime
+
+    with pytest.raises(SystemExit) as stop:
+        realtime.main(["--engine", "--engine-after"])
+    assert stop.value.code == 2
+    assert "--engine-after goes with the node's rounds, not with --engine" in capsys.readouterr().err
+
+
 def test_realtime_judges_a_count_by_its_median_round():
     from fountain_sim.bench.realtime import median_run
 
