@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import time
 
-STAGES = ("grid", "density", "forces", "pressure", "integration", "boundary", "emission")
+STAGES = ("grid", "density", "forces", "pressure", "timestep", "integration", "boundary", "emission", "guard")
 
 
 def scaled_scene(name: str, count: int):

@@ -207,7 +207,8 @@ class StepGuard:
             return 0.0
         sim = self.sim
         self._before, self._earlier = self._earlier, self._before
-        self._before.save(sim)
+        with sim.timed("guard"):
+            self._before.save(sim)
         outer_limit = sim._dt_limit
         failed_dt = math.inf
         first_try = True
@@ -218,7 +219,8 @@ class StepGuard:
                 if self._before.pin is not None and sim.pool.current_set == self._before.pin[1]:
                     raise RuntimeError(f"{sim.solver.name} step did not reorder the pool before writing it: "
                                        "the guard's pinned snapshot is lost")
-                found = self.problem()
+                with sim.timed("guard"):
+                    found = self.problem()
                 if found is None:
                     if not first_try:
                         self._dt_cap = dt  # hold the step that worked ...

@@ -2,9 +2,10 @@
 step, and exposes state, stats and live settings.
 
 Stages a solver's ``step`` calls, each timed into ``stats()['stage_s']``:
-grid (sort by cell and reorder), density, forces (effects), pressure, integration, boundary
-(effect collisions and the domain clamp), emission (recycling and the emitter). A stage the scene
-does not need does nothing and is not timed.
+grid (sort by cell and reorder), density, forces (effects), timestep (``choose_dt``: the CFL speeds,
+with ``time.step_speed: closing`` its pair passes), pressure, integration, boundary (effect collisions
+and the domain clamp), emission (recycling and the emitter); and around them guard (the step guard's
+snapshot and checks, guard.py). A stage the scene does not need does nothing and is not timed.
 """
 from __future__ import annotations
 
@@ -492,39 +493,40 @@ class Simulation:
         every particle to the lone bound instead held the DFSPH fountain at CFL 0.8 to 2.87 ms, its
         fresh jets' 7 m/s, where its closing speeds allow 3.6 ms (docs/speed.md, *Twenty-fifth
         session*)."""
-        v, st = self.values, self.pool
-        dt = v["time.dt_max"]
-        nl = self.neighbours
-        split = nl is not None and st.n > 0
-        count, wall_count = (nl.count, nl.wall_count) if split else (_NO_COUNT, _NO_COUNT)
-        vmax, vfree, amax = _max_norms(st.arrays["velocity"], st.arrays["acceleration"], st.n, count, wall_count,
-                                       split)
-        cfl = v["time.cfl"]
-        lone = max(v["fluid.support_factor"] - 1.0 - cfl, cfl) * self.spacing  # [m] a step, unseen neighbours
-        closing = split and v["time.step_speed"] == "closing"
-        if closing:
-            a = st.arrays
-            fastest = max(vmax, vfree)
-            vfree = 0.0  # the unseen pairs' bound follows
-            vmax = _closing_speed(a["position"], a["velocity"], st.n, nl.nbr, nl.count, self.walls.position,
-                                  nl.wall_nbr, nl.wall_count)
-        if sound_speed + vmax > 0.0:
-            dt = min(dt, cfl * self.spacing / (sound_speed + vmax))
-        if vfree > 0.0:
-            dt = min(dt, lone / vfree)
-        if amax > 0.0:
-            dt = min(dt, FORCE_FACTOR * math.sqrt(self.spacing / amax))
-        for effect in self.effects:
-            dt = min(dt, effect.max_dt())
-        dt = min(dt, self._dt_limit)
-        if closing and fastest > 0.0:
-            h = self.support
-            d_min = max(h - lone, 0.0)  # [m] how near the lone bound let a particle come to one at rest
-            dt = min(dt, (2.0 * h - d_min) / (2.0 * fastest))
-            g, a = self.grid, st.arrays
-            dt = _unseen_step(a["position"], a["velocity"], st.n, g.cell, g.span, g.dims, g.reach, h, d_min,
-                              0.5 * (h - d_min) / dt, self.walls.position, self.walls.span, dt)
-        return self._landing(dt)
+        with self.timed("timestep"):
+            v, st = self.values, self.pool
+            dt = v["time.dt_max"]
+            nl = self.neighbours
+            split = nl is not None and st.n > 0
+            count, wall_count = (nl.count, nl.wall_count) if split else (_NO_COUNT, _NO_COUNT)
+            vmax, vfree, amax = _max_norms(st.arrays["velocity"], st.arrays["acceleration"], st.n, count, wall_count,
+                                           split)
+            cfl = v["time.cfl"]
+            lone = max(v["fluid.support_factor"] - 1.0 - cfl, cfl) * self.spacing  # [m] a step, unseen neighbours
+            closing = split and v["time.step_speed"] == "closing"
+            if closing:
+                a = st.arrays
+                fastest = max(vmax, vfree)
+                vfree = 0.0  # the unseen pairs' bound follows
+                vmax = _closing_speed(a["position"], a["velocity"], st.n, nl.nbr, nl.count, self.walls.position,
+                                      nl.wall_nbr, nl.wall_count)
+            if sound_speed + vmax > 0.0:
+                dt = min(dt, cfl * self.spacing / (sound_speed + vmax))
+            if vfree > 0.0:
+                dt = min(dt, lone / vfree)
+            if amax > 0.0:
+                dt = min(dt, FORCE_FACTOR * math.sqrt(self.spacing / amax))
+            for effect in self.effects:
+                dt = min(dt, effect.max_dt())
+            dt = min(dt, self._dt_limit)
+            if closing and fastest > 0.0:
+                h = self.support
+                d_min = max(h - lone, 0.0)  # [m] how near the lone bound let a particle come to one at rest
+                dt = min(dt, (2.0 * h - d_min) / (2.0 * fastest))
+                g, a = self.grid, st.arrays
+                dt = _unseen_step(a["position"], a["velocity"], st.n, g.cell, g.span, g.dims, g.reach, h, d_min,
+                                  0.5 * (h - d_min) / dt, self.walls.position, self.walls.span, dt)
+            return self._landing(dt)
 
     def _landing(self, dt: float) -> float:
         """The step an ``advance`` takes towards its end, ``_dt_land`` [s] away: the time left split evenly

@@ -118,8 +118,10 @@ def test_state_views_and_stats_contract():
             "density_error_max", "kinetic_energy", "max_speed", "solver", "solver_iterations", "effects", "stage_s",
             "clamp_count", "rollbacks"}
     assert keys <= set(sim.stats())
-    assert set(sim.stats()["stage_s"]) >= {"grid", "density", "forces", "pressure", "integration", "boundary",
-                                          "emission"}
+    stages = sim.stats()["stage_s"]
+    assert set(stages) >= {"grid", "density", "forces", "timestep", "pressure", "integration", "boundary", "emission",
+                           "guard"}
+    assert sum(stages.values()) <= sim.stats()["step_wall_s"]  # parts of the step, each timed once
     assert sim.particle_radius == pytest.approx(0.5 * sim.spacing)
     kinds = [g["type"] for g in sim.geometry()]
     assert kinds[:3] == ["domain", "basin", "nozzle"]
