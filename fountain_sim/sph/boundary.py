@@ -243,7 +243,7 @@ def wall_grid(lo, hi, support: float, n: int, reach: int) -> UniformGrid:
 class BoundaryParticles:
     """Static wall samples sorted on a grid identical to the fluid grid (``wall_grid``); ``psi`` [kg] per
     particle. ``first``, ``spans``, ``rows``: the walls each half cell of that grid can reach
-    (``half_cell_tables``), which the density pass tests; ``span`` the grid's own cell table."""
+    (``half_cell_tables``), which the density pass tests; ``row_slots`` the grid's rows of cells."""
 
     def __init__(self, positions: np.ndarray, lo, hi, support: float, rest_volume: float, rest_density: float,
                  reach: int = 1):
@@ -254,8 +254,9 @@ class BoundaryParticles:
             pos = pos[g.sort(pos, n)]
         self.position = np.ascontiguousarray(pos)
         self.n = n
-        #: the wall grid's cell table (``grid.row_span``): the step controller's search past the support
-        self.span = g.span
+        #: each row of the wall grid's cells as sorted slots (``UniformGrid.row_slots``): the step controller's
+        #: search past the support
+        self.row_slots = g.row_slots().copy()
         self.first, self.spans, self.rows = half_cell_tables(self.position, g.span, g.dims, g.lo, g.cell_size,
                                                              g.reach, g.pad, support)
         self.volume = np.full(n, rest_volume)

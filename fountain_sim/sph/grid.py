@@ -188,6 +188,31 @@ def choose_reach(lo, hi, support: float, particles: int) -> int:
     return 2 if cells <= 8 * max(particles, 1) else 1
 
 
+@njit(cache=True)
+def _row_slots(occupied, m, starts, dims, out):
+    """out[y + dims[1] z] = [first, end) sorted slots of the row of cells (y, z), all its cells in
+    ascending x ((0, 0) for an empty row), from a sort's m occupied cells (ascending) and their first
+    slots."""
+    out[:, :] = 0
+    for k in range(m):
+        row = occupied[k] // dims[0]
+        if out[row, 1] == 0:
+            out[row, 0] = starts[k]
+        out[row, 1] = starts[k + 1]
+
+
+@njit(cache=True, inline="always")
+def first_x_at_or_after(pos, s, e, x):
+    """First slot in s..e-1 of a row (ascending x) whose x is >= x (binary search; e if none)."""
+    while s < e:
+        m = (s + e) // 2
+        if pos[slot(m), 0] < x:
+            s = m + 1
+        else:
+            e = m
+    return s
+
+
 class UniformGrid:
     """Cell bookkeeping for up to ``capacity`` points in the box [lo, hi] with cells of ``cell_size`` [m]
     (the search radius divided by ``reach``).
@@ -210,6 +235,9 @@ class UniformGrid:
         self.span = np.zeros((int(np.prod(self.dims)), 2), dtype=np.int32)
         self.span[:, 0] = EMPTY
         self.occupied_count = 0
+        self._sorts = 0  # sorts so far (``row_slots`` is built once per sort)
+        self._rows = np.zeros((int(self.dims[1] * self.dims[2]), 2), dtype=np.int32)
+        self._rows_sort = -1
         self._occupied = np.zeros(0, dtype=np.int64)
         self._unsorted_cell = np.zeros(0, dtype=np.int64)
         self.order = np.zeros(0, dtype=np.int64)
@@ -240,4 +268,14 @@ class UniformGrid:
         self.occupied_count = _sort_occupied(self._unsorted_cell, n, self.span, self._occupied, self.occupied_count,
                                              self._starts, self.pad, self.order, self.cell)
         _order_cells_by_x(pos, self.occupied_count, self._starts, self.order)
+        self._sorts += 1
         return self.order[:n]
+
+    def row_slots(self) -> np.ndarray:
+        """(rows, 2) int32: each row of cells' sorted slots [first, end) after the last sort (row y + dims[1] z;
+        (0, 0) when empty), built on the first call after each sort: a search past the support radius walks
+        whole rows by x (``simulation._unseen_step``), where the cell table would cost a lookup per window."""
+        if self._rows_sort != self._sorts:
+            _row_slots(self._occupied, self.occupied_count, self._starts, self.dims, self._rows)
+            self._rows_sort = self._sorts
+        return self._rows

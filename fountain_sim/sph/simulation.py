@@ -25,7 +25,7 @@ from .density import NeighbourLists
 from .effects import EFFECTS
 from .emitters import FountainEmitter
 from .guard import StepGuard
-from .grid import UniformGrid, choose_reach, row_span
+from .grid import UniformGrid, choose_reach, first_x_at_or_after, slab_gap
 from .kernels import FASTMATH, KERNELS, LIGHT_PARALLEL_MIN, lattice_density_sum, slot
 from .scene import Scene, SceneError
 from .solvers import SOLVERS
@@ -186,53 +186,77 @@ _UNSEEN_BLOCKS = 64
 
 
 @njit(cache=True, parallel=True)
-def _unseen_step(pos, vel, n, cell, span, dims, reach, h, d_min, v_cut, bpos, bspan, dt):
+def _unseen_step(pos, vel, n, cell, rows, dims, lo, cell_size, reach, h, d_min, v_cut, far, bpos, brows, dt):
     """The longest step <= dt [s] in which no pair that is not yet a neighbour pair (r >= h) comes closer
     than ``d_min`` [m], on straight paths at this step's velocities, counting the pairs in which a particle
-    is faster than ``v_cut`` [m/s] and lies within 2 h of the other (a fluid particle or a wall particle,
-    at rest). Pairs of slower particles, and pairs farther apart, are the caller's (``Simulation.choose_dt``).
+    is faster than ``v_cut`` [m/s] and lies within ``far`` [m] (<= 2 h) of the other (a fluid particle or a
+    wall particle, at rest). Pairs of slower particles, and pairs farther apart, are the caller's
+    (``Simulation.choose_dt``).
 
     The pair d(t) = d + t w (d = x_i - x_j, w = v_i - v_j) comes within d_min at the first root of
     |w|^2 t^2 + 2 (d.w) t + r^2 - d_min^2, where it approaches (d.w < 0) and its closest approach is
-    nearer than d_min. Each fast particle walks the 5 x 5 rows of cells of 2 h around it (``reach``
-    cells of h / reach), each row in two spans (the cell table's window is 2 reach cells) that
-    share the middle cell: a pair may be tested twice, never missed. The fountain has about a hundred
-    particles that fast; a block gliding fast may have all of them so, hence blocks of particles in
-    parallel (the minimum does not depend on their order)."""
-    ext = 2 * reach
+    nearer than d_min. Each fast particle walks the rows of cells (of h / ``reach``) that pass within
+    ``far`` of it, fluid and walls (``rows``, ``brows``: ``UniformGrid.row_slots``), each from where it
+    comes within ``far`` in x (a binary search: a row holds its particles in ascending x, grid.py) to
+    where it leaves; an empty row costs one load from a small table (the cell table's lookups, two
+    windows a row in a table of megabytes, took most of the pass: docs/speed.md, *Twenty-sixth
+    session*). The fountain has about 150 particles that fast, most in its jets, which lie together in
+    the sorted order: the threads take blocks of every ``_UNSEEN_BLOCKS``-th particle (contiguous blocks
+    left one thread all of them), and the minimum does not depend on their order."""
+    ext = min(2 * reach, int(math.ceil(far / cell_size)))
     plane = dims[0] * dims[1]
     h2 = h * h
-    far2 = 4.0 * h2
+    far2 = far * far
+    margin = 1e-9 * h
     dmin2 = d_min * d_min
     vcut2 = v_cut * v_cut
     blocks = min(_UNSEEN_BLOCKS, max(n, 1))
-    size = (n + blocks - 1) // blocks
     bests = np.full(blocks, dt)
     for q in prange(blocks):
         best = dt
-        for i in range(q * size, min(n, (q + 1) * size)):
+        gap_y = np.empty(2 * ext + 1)  # squared distances to the rows' slabs in y
+        for i in range(q, n, blocks):
             ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
             if ui * ui + vi * vi + wi * wi <= vcut2:
                 continue
             xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
             c = cell[i]
-            cx = c % dims[0]
             cy = (c // dims[0]) % dims[1]
             cz = c // plane
+            y0, y1 = max(cy - ext, 0), min(cy + ext + 1, dims[1])
+            for y in range(y0, y1):
+                gy = slab_gap(yi, y, lo[1], cell_size, dims[1])
+                gap_y[y - y0] = gy * gy
             for z in range(max(cz - ext, 0), min(cz + ext + 1, dims[2])):
-                for y in range(max(cy - ext, 0), min(cy + ext + 1, dims[1])):
-                    for half in range(2):
-                        centre = cx - reach if half == 0 else cx + reach
-                        s, e = row_span(span, dims, centre, y, z, reach)
-                        for j in range(s, e):
+                gz = slab_gap(zi, z, lo[2], cell_size, dims[2])
+                if gz * gz >= far2:
+                    continue
+                for y in range(y0, y1):
+                    g2 = gap_y[y - y0] + gz * gz
+                    if g2 >= far2:
+                        continue  # the whole row is out of reach
+                    half = math.sqrt(far2 - g2) + margin
+                    row = y + dims[1] * z
+                    s, e = rows[row, 0], rows[row, 1]
+                    if s < e:
+                        j = first_x_at_or_after(pos, s, e, xi - half)
+                        while j < e:
                             u = slot(j)
+                            if pos[u, 0] >= xi + half:
+                                break
                             best = _unseen_pair(xi - pos[u, 0], yi - pos[u, 1], zi - pos[u, 2], ui - vel[u, 0],
                                                 vi - vel[u, 1], wi - vel[u, 2], h2, far2, dmin2, best)
-                        s, e = row_span(bspan, dims, centre, y, z, reach)
-                        for b in range(s, e):
+                            j += 1
+                    s, e = brows[row, 0], brows[row, 1]
+                    if s < e:
+                        b = first_x_at_or_after(bpos, s, e, xi - half)
+                        while b < e:
                             u = slot(b)
+                            if bpos[u, 0] >= xi + half:
+                                break
                             best = _unseen_pair(xi - bpos[u, 0], yi - bpos[u, 1], zi - bpos[u, 2], ui, vi, wi, h2,
                                                 far2, dmin2, best)
+                            b += 1
         bests[q] = best
     return bests.min()
 
@@ -489,7 +513,9 @@ class Simulation:
         it let come to h - 2 lone), each pair on its own path (``_unseen_step``): a pair of particles
         each slower than lone / (2 dt) closes in by at most lone, a pair farther apart than 2 h by at
         most 2 h - d_min while the fastest particle crosses (2 h - d_min) / 2, and each faster
-        particle's pairs within 2 h (fluid and wall) are followed along their straight paths. Holding
+        particle's pairs (fluid and wall) are followed along their straight paths, those nearer than
+        d_min + 2 x the fastest speed x dt (at most 2 h: one farther apart cannot come within d_min in
+        the step, so the result is the same as over all pairs within 2 h). Holding
         every particle to the lone bound instead held the DFSPH fountain at CFL 0.8 to 2.87 ms, its
         fresh jets' 7 m/s, where its closing speeds allow 3.6 ms (docs/speed.md, *Twenty-fifth
         session*)."""
@@ -523,9 +549,13 @@ class Simulation:
                 h = self.support
                 d_min = max(h - lone, 0.0)  # [m] how near the lone bound let a particle come to one at rest
                 dt = min(dt, (2.0 * h - d_min) / (2.0 * fastest))
-                g, a = self.grid, st.arrays
-                dt = _unseen_step(a["position"], a["velocity"], st.n, g.cell, g.span, g.dims, g.reach, h, d_min,
-                                  0.5 * (h - d_min) / dt, self.walls.position, self.walls.span, dt)
+                # a pair farther apart than d_min + 2 fastest dt still ends the step farther than d_min
+                far = min(2.0 * h, (d_min + 2.0 * fastest * dt) * (1.0 + 1e-6))
+                if far > h:
+                    g, a = self.grid, st.arrays
+                    dt = _unseen_step(a["position"], a["velocity"], st.n, g.cell, g.row_slots(), g.dims, g.lo,
+                                      g.cell_size, g.reach, h, d_min, 0.5 * (h - d_min) / dt, far,
+                                      self.walls.position, self.walls.row_slots, dt)
             return self._landing(dt)
 
     def _landing(self, dt: float) -> float:

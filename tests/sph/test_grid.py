@@ -216,3 +216,32 @@ def test_sparse_domain_and_repeated_sorts_leave_no_stale_cells():
         for k in range(n):
             found[order[k]] = set(order[lists.nbr[k, :lists.count[k]]])
         assert found == brute_force(pts, r)
+
+
+def test_row_slots_hold_each_row_of_cells_in_ascending_x_after_every_sort():
+    """``UniformGrid.row_slots``: for each (y, z) row of cells, the sorted slots of exactly its
+    particles, in ascending x, with points outside the domain binned at its border; built anew after
+    each sort (the points move, fewer of them, then more), empty rows (0, 0)."""
+    from fountain_sim.sph.grid import first_x_at_or_after
+
+    rng = np.random.default_rng(11)
+    lo, hi = np.zeros(3), np.array([1.0, 0.8, 1.2])
+    grid = UniformGrid(lo, hi, 0.1, 50, 1)
+    d = grid.dims
+    for n, spread in [(400, 0.3), (60, 0.1), (1500, 0.5)]:
+        pts = rng.normal(0.5, spread, (n, 3))  # some outside the domain on every side
+        order = grid.sort(pts, n).copy()
+        p = np.ascontiguousarray(pts[order])
+        rows = grid.row_slots()
+        assert rows.shape == (d[1] * d[2], 2) and rows is grid.row_slots()
+        of_row = grid.cell[:n] // d[0]
+        for r in range(d[1] * d[2]):
+            s, e = rows[r]
+            mine = np.flatnonzero(of_row == r)
+            if mine.size == 0:
+                assert (s, e) == (0, 0)
+                continue
+            assert (s, e) == (mine[0], mine[-1] + 1) and np.all(np.diff(p[s:e, 0]) >= 0)
+            x = p[(s + e) // 2, 0]
+            assert first_x_at_or_after(p, s, e, x) == s + np.searchsorted(p[s:e, 0], x)
+            assert first_x_at_or_after(p, s, e, np.inf) == e and first_x_at_or_after(p, s, e, -np.inf) == s
