@@ -100,7 +100,9 @@ class Snapshot:
         self.n, self.next_id, self.free_ids = n, pool.next_id, list(pool.free_ids)
         self.counters = {k: getattr(sim, k) for k in SIM_COUNTERS}
         self.calls = dict(sim.calls)
-        self.components = [_scalars(c) for c in _components(sim)]
+        # the attributes as they are (a shallow copy: five of them cost 2 us, where keeping only the numbers
+        # took 22); a restore takes back the plain numbers among them (``_scalars``)
+        self.components = [dict(vars(c)) for c in _components(sim)]
         self.rng_state = sim.rng.bit_generator.state
         self.valid = True
 
@@ -128,7 +130,7 @@ class Snapshot:
             setattr(sim, k, v)
         sim.calls = dict(self.calls)
         for component, values in zip(_components(sim), self.components):
-            component.__dict__.update(values)
+            component.__dict__.update(_scalars(values))
         sim.rng.bit_generator.state = self.rng_state
 
 
@@ -136,10 +138,10 @@ def _components(sim: "Simulation") -> list:
     return [c for c in (sim.solver, *sim.effects, sim.emitter) if c is not None]
 
 
-def _scalars(obj) -> dict:
-    """The plain-number attributes of a component (an emitter's angle and backlog, a solver's
+def _scalars(attributes: dict) -> dict:
+    """The plain numbers among a component's attributes (an emitter's angle and backlog, a solver's
     iteration count): its step-to-step state apart from pool fields."""
-    return {k: v for k, v in vars(obj).items() if isinstance(v, (bool, int, float))}
+    return {k: v for k, v in attributes.items() if isinstance(v, (bool, int, float))}
 
 
 class StepGuard:
