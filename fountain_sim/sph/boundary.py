@@ -256,7 +256,7 @@ class BoundaryParticles:
         self.n = n
         #: each row of the wall grid's cells as sorted slots (``UniformGrid.row_slots``): the step controller's
         #: search past the support
-        self.row_slots = g.row_slots().copy()
+        self.row_slots = g.row_slots()
         self.first, self.spans, self.rows = half_cell_tables(self.position, g.span, g.dims, g.lo, g.cell_size,
                                                              g.reach, g.pad, support)
         self.volume = np.full(n, rest_volume)

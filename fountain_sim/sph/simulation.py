@@ -237,28 +237,30 @@ def _unseen_step(pos, vel, n, cell, rows, dims, lo, cell_size, reach, h, d_min, 
                         continue  # the whole row is out of reach
                     half = math.sqrt(far2 - g2) + margin
                     row = y + dims[1] * z
-                    s, e = rows[row, 0], rows[row, 1]
-                    if s < e:
-                        j = first_x_at_or_after(pos, s, e, xi - half)
-                        while j < e:
-                            u = slot(j)
-                            if pos[u, 0] >= xi + half:
-                                break
-                            best = _unseen_pair(xi - pos[u, 0], yi - pos[u, 1], zi - pos[u, 2], ui - vel[u, 0],
-                                                vi - vel[u, 1], wi - vel[u, 2], h2, far2, dmin2, best)
-                            j += 1
-                    s, e = brows[row, 0], brows[row, 1]
-                    if s < e:
-                        b = first_x_at_or_after(bpos, s, e, xi - half)
-                        while b < e:
-                            u = slot(b)
-                            if bpos[u, 0] >= xi + half:
-                                break
-                            best = _unseen_pair(xi - bpos[u, 0], yi - bpos[u, 1], zi - bpos[u, 2], ui, vi, wi, h2,
-                                                far2, dmin2, best)
-                            b += 1
+                    best = _unseen_row(pos, vel, rows[row, 0], rows[row, 1], xi, yi, zi, ui, vi, wi, half, h2, far2,
+                                       dmin2, best)
+                    best = _unseen_row(bpos, None, brows[row, 0], brows[row, 1], xi, yi, zi, ui, vi, wi, half, h2,
+                                       far2, dmin2, best)
         bests[q] = best
     return bests.min()
+
+
+@njit(cache=True, inline="always")
+def _unseen_row(p, v, s, e, xi, yi, zi, ui, vi, wi, half, h2, far2, dmin2, best):
+    """min(best, ``_unseen_pair`` of particle i with each of p[s:e], one row in ascending x, within ``half``
+    of x_i in x); ``v`` their velocities, or None for wall particles (at rest)."""
+    j = first_x_at_or_after(p, s, e, xi - half)
+    while j < e:
+        u = slot(j)
+        if p[u, 0] >= xi + half:
+            break
+        if v is None:
+            w0, w1, w2 = ui, vi, wi
+        else:
+            w0, w1, w2 = ui - v[u, 0], vi - v[u, 1], wi - v[u, 2]
+        best = _unseen_pair(xi - p[u, 0], yi - p[u, 1], zi - p[u, 2], w0, w1, w2, h2, far2, dmin2, best)
+        j += 1
+    return best
 
 
 @njit(cache=True, inline="always")
