@@ -62,7 +62,7 @@ class RunConfig:
     stiffness: float | None = None  # [Pa], WCSPH only
     duration: float | None = None   # simulated seconds (case default when None)
     wall_gap: float | None = None   # ``fluid.wall_gap``, in particle spacings
-    sweep: str | None = None        # ``dfsph.sweep`` (gauss_seidel | jacobi), DFSPH only
+    sweep: str | None = None        # ``dfsph.sweep`` (auto | gauss_seidel | jacobi), DFSPH only
     step_speed: str | None = None   # ``time.step_speed`` (particle | closing)
     pair_rows: str | None = None    # ``dfsph.pair_rows`` (fixed16 | float32 | float64), DFSPH only
 

@@ -351,10 +351,11 @@ def _reading(results) -> list[str]:
     if gap:
         out.append("- The no-tunnelling guard's gap (`fluid.wall_gap`, default 0.5 spacing; 0 stops a particle on "
                    "the wall surface): " + "; ".join(gap) + ".")
-    sweeps = _knob_prices(results, "sweep", "gauss_seidel", "with Jacobi iterations", "with Gauss-Seidel sweeps")
+    sweeps = _knob_prices(results, "sweep", "gauss_seidel", "by the default (auto)", "with Gauss-Seidel sweeps")
     if sweeps:
-        out.append("- The constant-density solve's iteration (`dfsph.sweep`, default jacobi as SPlisHSPlasH's; "
-                   "gauss_seidel): " + "; ".join(sweeps) + ".")
+        out.append("- The constant-density solve's iteration (`dfsph.sweep`, default auto: Jacobi iterations as "
+                   "SPlisHSPlasH's while they stop at their least, else Gauss-Seidel sweeps; gauss_seidel "
+                   "throughout): " + "; ".join(sweeps) + ".")
     rows = [line for entries in PAIR_ROWS
             for line in _knob_prices(results, "pair_rows", entries, "with 16-bit rows", f"with {entries} rows")]
     if rows:

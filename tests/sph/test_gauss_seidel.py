@@ -178,3 +178,43 @@ def test_a_solve_stops_on_the_error_its_last_iteration_started_from(sweep):
     assert iterations == 1
     assert error == pytest.approx(first, rel=1e-12)
     assert ksum.max() > 0.0 and np.abs(vel - vel0).max() > 0.0  # the one iteration was applied
+
+
+def _modes(sim, steps: int) -> list[tuple[bool, int, float]]:
+    """(swept, iterations or sweeps, mean error left) of each step's constant-density solve."""
+    out = []
+    for _ in range(steps):
+        sim.step()
+        out.append((sim.solver.swept, sim.solver.iterations, sim.solver.density_error))
+    return out
+
+
+def test_auto_iterates_jacobi_until_a_solve_needs_more_than_its_least_then_sweeps_for_good():
+    """``dfsph.sweep: auto`` on the collapsing dam break at a tight tolerance: Jacobi while each solve stops
+    at its least iterations, sweeps from the step after the first that took more, and sweeps still after
+    the tolerance is loosened live far past the error (going back made a tank at rest churn)."""
+    sim = Simulation(case_scene("dfsph", 12).with_overrides({"dfsph.sweep": "auto", "dfsph.density_tolerance": 1e-4}))
+    least = sim.values["dfsph.min_iterations"]
+    tight = _modes(sim, 40)
+    first = next(k for k, (_, iterations, _) in enumerate(tight) if iterations > least)
+    assert 0 < first < 39
+    assert not any(swept for swept, _, _ in tight[:first + 1])
+    assert all(iterations == least for _, iterations, _ in tight[:first])
+    assert all(swept for swept, _, _ in tight[first + 1:])
+    sim.set("dfsph.density_tolerance", 0.05)
+    loose = _modes(sim, 5)
+    assert all(swept and iterations == least for swept, iterations, _ in loose)
+
+
+def test_auto_where_jacobi_stops_at_its_least_iterations_is_jacobi_to_the_bit():
+    """Where every Jacobi solve stops at its least iterations, ``auto`` never sweeps: the same run as
+    ``jacobi``, every field to the bit."""
+    runs = {}
+    for sweep in ("jacobi", "auto"):
+        sim = Simulation(case_scene("dfsph", 12).with_overrides({"dfsph.sweep": sweep, "dfsph.density_tolerance": 0.05}))
+        modes = _modes(sim, 40)
+        assert all(iterations == sim.values["dfsph.min_iterations"] for _, iterations, _ in modes)
+        assert not any(swept for swept, _, _ in modes)
+        runs[sweep] = {k: v[:sim.pool.n].copy() for k, v in sim.pool.arrays.items()}
+    for name, values in runs["jacobi"].items():
+        assert np.array_equal(values, runs["auto"][name]), name

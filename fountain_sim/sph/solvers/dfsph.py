@@ -60,9 +60,12 @@ the neighbours) costs about 1.3 Jacobi iterations, and pays where the solve need
 iterations: on the peer dam break at a tolerance of 0.035 %, 2.2 sweeps a step against 4.9 Jacobi
 iterations at a lower mean compression (0.033 against 0.047 %), the pressure stage 10.9 -> 7.6 ms a step
 at 2 threads (``fountain_bench peers`` runs sweeps, at SPlisHSPlasH's 0.05 %). At the default tolerance the solves of small tanks, dam breaks and the fountain stop at
-their least iterations, where sweeps cost 8-25 % more a step (docs/speed.md, eleventh session): Jacobi
-stays the default, and the divergence solve, which stops at its least iterations, is always Jacobi (with
-sweeps the peer case's divergence stage took 7.4 ms against 5.8). One least sweep
+their least iterations, where sweeps cost 8-25 % more a step (docs/speed.md, eleventh session); deeper
+water takes more: the fountain over 0.15 m of basin water 4.5 Jacobi iterations a step, 2.0 sweeps, 8-10 %
+faster a step. So the default, ``auto``, iterates Jacobi while the solves stop at their least iterations
+and sweeps from the step after one that needed more on (``DFSPH._sweep_next``; twenty-seventh session). The divergence solve, which stops at its
+least iterations, is always Jacobi (with sweeps the peer case's divergence stage took 7.4 ms against
+5.8). One least sweep
 (``dfsph.min_iterations`` 1) left a tank at rest moving and its pressure profile off hydrostatic.
 
 Warm start (2017 sec. 4.4): the divergence solve starts from half of last step's k, the
@@ -232,7 +235,7 @@ def dfsph_correct(n, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, 
 
 
 #: the ways an iteration of the constant-density solve updates the particles (``dfsph.sweep``)
-SWEEPS = ("gauss_seidel", "jacobi")
+SWEEPS = ("auto", "gauss_seidel", "jacobi")
 #: the slab axes of a Gauss-Seidel sweep (``sweep_plan``)
 SWEEP_Z, SWEEP_Y = 0, 1
 #: the workers ``sweep_plan`` balances its slabs for, whatever numba's thread count: the sweep order,
@@ -551,12 +554,14 @@ class DFSPH(PressureSolver):
         Setting("dfsph.divergence_tolerance", "float", 0.01,
                 "stop the divergence solve when mean(D rho/Dt / rho0) * dt is below this, or after an iteration "
                 "that started below it", minimum=1e-7, maximum=1.0),
-        Setting("dfsph.sweep", "str", "jacobi",
+        Setting("dfsph.sweep", "str", "auto",
                 "how an iteration of the constant-density solve updates the particles: jacobi (all from the "
                 "same velocities, relaxed: SPlisHSPlasH's; cheaper where the solve stops at its least "
-                "iterations) or gauss_seidel (each particle's correction applied at once, slabs of the grid "
+                "iterations), gauss_seidel (each particle's correction applied at once, slabs of the grid "
                 "swept in parallel: less than half the iterations at tight tolerances; docs/speed.md, eleventh "
-                "session)", choices=SWEEPS),
+                "session), or auto (jacobi until a solve needs more than its least iterations, gauss_seidel "
+                "from then on; twenty-seventh session)",
+                choices=SWEEPS),
         Setting("dfsph.max_iterations", "int", 100, "iteration cap of each solve", minimum=1, maximum=10000),
         Setting("dfsph.min_iterations", "int", 2,
                 "least iterations (or sweeps) of the constant-density solve, whatever its error (SPlisHSPlasH's "
@@ -600,6 +605,11 @@ class DFSPH(PressureSolver):
         #: suite's energy budget); shrinking by the elapsed time, the compression left goes as the square of
         #: this step and the velocity it takes stays bounded (0 at the start: no compression to weigh)
         self.compression_step = 0.0
+        #: whether this step's constant-density solve sweeps Gauss-Seidel (``dfsph.sweep``; under ``auto``
+        #: from the solves so far, ``_sweep_next``)
+        self.sweeping = False
+        #: whether the last constant-density solve swept
+        self.swept = False
         self._capacity = 0
         #: V_j grad W_ij per neighbour pair of the current step
         self.pairs = PairCache()
@@ -621,7 +631,7 @@ class DFSPH(PressureSolver):
     def _solve(self, vel, dt: float, divergence: bool, warm: np.ndarray, tolerance: float,
                dt_last: float) -> tuple[int, float]:
         """The solve's iterations on ``vel`` over this step's ``PairCache``: Jacobi (``_jacobi``), or for the
-        constant-density solve with ``dfsph.sweep: gauss_seidel`` sweeps over this step's plan
+        constant-density solve, when this step sweeps (``self.sweeping``), sweeps over this step's plan
         (``_gauss_seidel``); ``dt_last`` [s] as ``_jacobi`` takes it."""
         sim, v, c, nl = self.sim, self.sim.values, self.pairs, self.sim.neighbours
         a = sim.pool.arrays
@@ -632,7 +642,7 @@ class DFSPH(PressureSolver):
                 c.wall_up_sum, c.wall_up_min, a["density"], v["fluid.rest_density"], dt, dt_last, divergence,
                 self.factor)
         rest = (warm, fraction, tolerance, least, v["dfsph.max_iterations"], vel, self.ksum, self.k)
-        if not divergence and v["dfsph.sweep"] == "gauss_seidel":
+        if not divergence and self.sweeping:
             starts, ends, first, slabs = self.plan
             iterations, error = _gauss_seidel(starts, ends, first, slabs, numba.get_num_threads(), *rows,
                                               a["mass"], self.inv_mass, *rest)
@@ -640,6 +650,17 @@ class DFSPH(PressureSolver):
             iterations, error = _jacobi(*rows, *rest)
         sim.count("divergence" if divergence else "pressure", iterations)  # stats()['calls']: iterations so far
         return iterations, error
+
+    def _sweep_next(self, sweeping: bool, iterations: int) -> bool:
+        """``dfsph.sweep: auto``: whether the next step's constant-density solve sweeps Gauss-Seidel. A
+        sweep costs about 1.3 Jacobi iterations and leaves about half the error, so sweeps pay where
+        Jacobi needs more than its least iterations (deep water: the fountain over 0.15 m of basin water
+        took 4.5 Jacobi iterations a step) and cost where it stops at them (shallow water: 4 % more a
+        step; docs/speed.md, *Twenty-seventh session*). So: Jacobi until a solve takes more than its
+        least iterations, then sweeps for the rest of the run. Not back: the two stop at their least
+        on different pressures, and a tank at rest whose steps went back and forth churned (0.0375 m:
+        a pressure-profile error of 0.53 rho0 g H and 0.066 m/s, against 0.06 and 0.015 either way)."""
+        return sweeping or iterations > self.sim.values["dfsph.min_iterations"]
 
     def damping_sound_speed(self) -> float:
         """The speed of sound whose CFL step is this step: cfl spacing / dt [m/s]. DFSPH has no sound
@@ -670,7 +691,9 @@ class DFSPH(PressureSolver):
             self.pairs.update(sim, v["dfsph.pair_rows"], viscous=nu > 0.0)
             c = self.pairs
             dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, self.factor)
-            if v["dfsph.sweep"] == "gauss_seidel":
+            mode = v["dfsph.sweep"]
+            self.sweeping = mode == "gauss_seidel" or (mode == "auto" and self.sweeping)
+            if self.sweeping:
                 self.plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
                 np.divide(1.0, a["mass"][:n], out=self.inv_mass[:n])
         with sim.timed("divergence"):
@@ -694,6 +717,9 @@ class DFSPH(PressureSolver):
             self.iterations, self.density_error = self._solve(self.vstar, dt, False, self.k,
                                                               v["dfsph.density_tolerance"], reference)
             self.compression_step = max(dt, reference - dt)
+            self.swept = self.sweeping
+            if v["dfsph.sweep"] == "auto":
+                self.sweeping = self._sweep_next(self.sweeping, self.iterations)
             _finish(a["velocity"], self.vstar, n, dt, a["acceleration"], self.ksum, a["density"], rho0,
                     self.kappa, a["pressure"])
         sim.integrate(dt)
