@@ -2,11 +2,17 @@
 (docs/speed.md, *Twenty-seventh session*).
 
     python docs/experiments/sweep_modes.py 2500 4500 5000 [--threads 2] [--rounds 3] [--steps 200]
+    python docs/experiments/sweep_modes.py --tank [--both-ways]
 
 For each count (``fountain_bench realtime``'s: DFSPH, CFL 0.8, closing speeds) one simulation per mode
 (jacobi, auto, gauss_seidel), each after one emitter lifetime; then, ``--rounds`` times, every count and
 mode in turn over ``--steps`` steps: ms a step, the real-time factor, the solve's mean iterations (or
 sweeps), the mean compression it left, the share of steps that swept and the pressure stage.
+
+``--tank``: the accuracy sweep's hydrostatic tank (DFSPH, 0.06 and 0.0375 m at CFL 0.4, 0.06 m at CFL 0.8)
+by each mode: its errors (the pressure-profile error in rho0 g H), steps and cost. ``--both-ways``
+replaces ``auto``'s rule by one that also goes back (``DFSPH._sweep_next`` wrapped at run time): back to
+Jacobi after sweeps that stopped at their least below half the tolerance, the first form of the rule.
 """
 from __future__ import annotations
 
@@ -19,17 +25,45 @@ import numpy as np
 MODES = ("jacobi", "auto", "gauss_seidel")
 
 
+def both_ways(self, sweeping: bool, iterations: int) -> bool:
+    """``auto`` going back: Jacobi again after sweeps that stopped at their least below half the tolerance."""
+    v = self.sim.values
+    least = v["dfsph.min_iterations"]
+    if not sweeping:
+        return iterations > least
+    return not (iterations <= least and self.density_error < 0.5 * v["dfsph.density_tolerance"])
+
+
+def tank() -> None:
+    from fountain_sim.validation import RunConfig, run
+
+    for mode in MODES:
+        for spacing, cfl in ((0.06, 0.4), (0.0375, 0.4), (0.06, 0.8)):
+            r = run("hydrostatic", RunConfig("dfsph", spacing=spacing, cfl=cfl, sweep=mode))
+            errors = ", ".join(f"{k} {v:.4g}" for k, v in r.errors.items())
+            print(f"{mode:12s} {spacing} m, cfl {cfl}: {r.steps} steps, {r.wall_per_sim_s:.3f} s/s; {errors}", flush=True)
+
+
 def main() -> None:
     from fountain_sim.bench.realtime import EMITTER_LIFETIME_S, fountain_with
     from fountain_sim.sph import Scene, Simulation
 
     p = argparse.ArgumentParser()
-    p.add_argument("counts", type=int, nargs="+")
+    p.add_argument("counts", type=int, nargs="*")
+    p.add_argument("--tank", action="store_true")
+    p.add_argument("--both-ways", action="store_true")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--steps", type=int, default=200)
     args = p.parse_args()
     numba.set_num_threads(args.threads)
+    if args.both_ways:
+        from fountain_sim.sph.solvers.dfsph import DFSPH
+
+        DFSPH._sweep_next = both_ways
+    if args.tank:
+        tank()
+        return
     sims = {}
     for count in args.counts:
         scene = Scene.load(str(fountain_with(count, "dfsph", 0.8, "closing")[0]))
