@@ -354,8 +354,8 @@ def _reading(results) -> list[str]:
     sweeps = _knob_prices(results, "sweep", "gauss_seidel", "by the default (auto)", "with Gauss-Seidel sweeps")
     if sweeps:
         out.append("- The constant-density solve's iteration (`dfsph.sweep`, default auto: Jacobi iterations as "
-                   "SPlisHSPlasH's while they stop at their least, else Gauss-Seidel sweeps; gauss_seidel "
-                   "throughout): " + "; ".join(sweeps) + ".")
+                   "SPlisHSPlasH's until a solve needs more than its least, Gauss-Seidel sweeps from then on; "
+                   "gauss_seidel throughout): " + "; ".join(sweeps) + ".")
     rows = [line for entries in PAIR_ROWS
             for line in _knob_prices(results, "pair_rows", entries, "with 16-bit rows", f"with {entries} rows")]
     if rows:

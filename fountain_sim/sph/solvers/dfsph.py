@@ -61,11 +61,11 @@ iterations: on the peer dam break at a tolerance of 0.035 %, 2.2 sweeps a step a
 iterations at a lower mean compression (0.033 against 0.047 %), the pressure stage 10.9 -> 7.6 ms a step
 at 2 threads (``fountain_bench peers`` runs sweeps, at SPlisHSPlasH's 0.05 %). At the default tolerance the solves of small tanks, dam breaks and the fountain stop at
 their least iterations, where sweeps cost 8-25 % more a step (docs/speed.md, eleventh session); deeper
-water takes more: the fountain over 0.15 m of basin water 4.5 Jacobi iterations a step, 2.0 sweeps, 8-10 %
-faster a step. So the default, ``auto``, iterates Jacobi while the solves stop at their least iterations
-and sweeps from the step after one that needed more on (``DFSPH._sweep_next``; twenty-seventh session). The divergence solve, which stops at its
-least iterations, is always Jacobi (with sweeps the peer case's divergence stage took 7.4 ms against
-5.8). One least sweep
+water takes more: the fountain over 0.15 m of basin water 4.5 Jacobi iterations a step against 2.0
+sweeps, 6-9 % faster a step. So the default, ``auto``, iterates Jacobi while the solves stop at their
+least iterations and sweeps from the step after the first that needed more (``DFSPH._sweep_next``;
+twenty-seventh session). The divergence solve, which stops at its least iterations, is always Jacobi
+(with sweeps the peer case's divergence stage took 7.4 ms against 5.8). One least sweep
 (``dfsph.min_iterations`` 1) left a tank at rest moving and its pressure profile off hydrostatic.
 
 Warm start (2017 sec. 4.4): the divergence solve starts from half of last step's k, the
@@ -655,8 +655,8 @@ class DFSPH(PressureSolver):
         """``dfsph.sweep: auto``: whether the next step's constant-density solve sweeps Gauss-Seidel. A
         sweep costs about 1.3 Jacobi iterations and leaves about half the error, so sweeps pay where
         Jacobi needs more than its least iterations (deep water: the fountain over 0.15 m of basin water
-        took 4.5 Jacobi iterations a step) and cost where it stops at them (shallow water: 4 % more a
-        step; docs/speed.md, *Twenty-seventh session*). So: Jacobi until a solve takes more than its
+        took 4.5 Jacobi iterations a step) and cost where it stops at them (shallow water: the pressure
+        stage up to a tenth dearer; docs/speed.md, *Twenty-seventh session*). So: Jacobi until a solve takes more than its
         least iterations, then sweeps for the rest of the run. Not back: the two stop at their least
         on different pressures, and a tank at rest whose steps went back and forth churned (0.0375 m:
         a pressure-profile error of 0.53 rho0 g H and 0.066 m/s, against 0.06 and 0.015 either way)."""
