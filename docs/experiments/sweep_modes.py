@@ -11,7 +11,7 @@ sweeps), the mean compression it left, the share of steps that swept and the pre
 
 ``--tank``: the accuracy sweep's hydrostatic tank (DFSPH, 0.06 and 0.0375 m at CFL 0.4, 0.06 m at CFL 0.8)
 by each mode: its errors (the pressure-profile error in rho0 g H), steps and cost. ``--both-ways``
-replaces ``auto``'s rule by one that also goes back (``DFSPH._sweep_next`` wrapped at run time): back to
+replaces ``auto``'s rule by one that also goes back (``DFSPH._sweeps`` replaced at run time): back to
 Jacobi after sweeps that stopped at their least below half the tolerance, the first form of the rule.
 """
 from __future__ import annotations
@@ -25,13 +25,15 @@ import numpy as np
 MODES = ("jacobi", "auto", "gauss_seidel")
 
 
-def both_ways(self, sweeping: bool, iterations: int) -> bool:
+def both_ways(self) -> bool:
     """``auto`` going back: Jacobi again after sweeps that stopped at their least below half the tolerance."""
     v = self.sim.values
     least = v["dfsph.min_iterations"]
-    if not sweeping:
-        return iterations > least
-    return not (iterations <= least and self.density_error < 0.5 * v["dfsph.density_tolerance"])
+    if v["dfsph.sweep"] != "auto":
+        return v["dfsph.sweep"] == "gauss_seidel"
+    if not self.sweeping:
+        return self.iterations > least
+    return not (self.iterations <= least and self.density_error < 0.5 * v["dfsph.density_tolerance"])
 
 
 def tank() -> None:
@@ -60,7 +62,7 @@ def main() -> None:
     if args.both_ways:
         from fountain_sim.sph.solvers.dfsph import DFSPH
 
-        DFSPH._sweep_next = both_ways
+        DFSPH._sweeps = both_ways
     if args.tank:
         tank()
         return
@@ -80,7 +82,7 @@ def main() -> None:
                 for _ in range(args.steps):
                     sim.step()
                     iterations.append(sim.solver.iterations)
-                    swept.append(sim.solver.swept)
+                    swept.append(sim.solver.sweeping)
                     compression.append(sim.solver.density_error)
                     pressure += sim.stage_s.get("pressure", 0.0)
                 wall = time.perf_counter() - t0

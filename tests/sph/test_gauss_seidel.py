@@ -185,7 +185,7 @@ def _modes(sim, steps: int) -> list[tuple[bool, int, float]]:
     out = []
     for _ in range(steps):
         sim.step()
-        out.append((sim.solver.swept, sim.solver.iterations, sim.solver.density_error))
+        out.append((sim.solver.sweeping, sim.solver.iterations, sim.solver.density_error))
     return out
 
 

@@ -63,7 +63,7 @@ at 2 threads (``fountain_bench peers`` runs sweeps, at SPlisHSPlasH's 0.05 %). A
 their least iterations, where sweeps cost 8-25 % more a step (docs/speed.md, eleventh session); deeper
 water takes more: the fountain over 0.15 m of basin water 4.5 Jacobi iterations a step against 2.0
 sweeps, 6-9 % faster a step. So the default, ``auto``, iterates Jacobi while the solves stop at their
-least iterations and sweeps from the step after the first that needed more (``DFSPH._sweep_next``;
+least iterations and sweeps from the step after the first that needed more (``DFSPH._sweeps``;
 twenty-seventh session). The divergence solve, which stops at its least iterations, is always Jacobi
 (with sweeps the peer case's divergence stage took 7.4 ms against 5.8). One least sweep
 (``dfsph.min_iterations`` 1) left a tank at rest moving and its pressure profile off hydrostatic.
@@ -605,11 +605,9 @@ class DFSPH(PressureSolver):
         #: suite's energy budget); shrinking by the elapsed time, the compression left goes as the square of
         #: this step and the velocity it takes stays bounded (0 at the start: no compression to weigh)
         self.compression_step = 0.0
-        #: whether this step's constant-density solve sweeps Gauss-Seidel (``dfsph.sweep``; under ``auto``
-        #: from the solves so far, ``_sweep_next``)
+        #: whether this (or, between steps, the last) step's constant-density solve sweeps Gauss-Seidel
+        #: (``_sweeps``)
         self.sweeping = False
-        #: whether the last constant-density solve swept
-        self.swept = False
         self._capacity = 0
         #: V_j grad W_ij per neighbour pair of the current step
         self.pairs = PairCache()
@@ -651,16 +649,19 @@ class DFSPH(PressureSolver):
         sim.count("divergence" if divergence else "pressure", iterations)  # stats()['calls']: iterations so far
         return iterations, error
 
-    def _sweep_next(self, sweeping: bool, iterations: int) -> bool:
-        """``dfsph.sweep: auto``: whether the next step's constant-density solve sweeps Gauss-Seidel. A
-        sweep costs about 1.3 Jacobi iterations and leaves about half the error, so sweeps pay where
-        Jacobi needs more than its least iterations (deep water: the fountain over 0.15 m of basin water
-        took 4.5 Jacobi iterations a step) and cost where it stops at them (shallow water: the pressure
-        stage up to a tenth dearer; docs/speed.md, *Twenty-seventh session*). So: Jacobi until a solve takes more than its
-        least iterations, then sweeps for the rest of the run. Not back: the two stop at their least
-        on different pressures, and a tank at rest whose steps went back and forth churned (0.0375 m:
-        a pressure-profile error of 0.53 rho0 g H and 0.066 m/s, against 0.06 and 0.015 either way)."""
-        return sweeping or iterations > self.sim.values["dfsph.min_iterations"]
+    def _sweeps(self) -> bool:
+        """Whether this step's constant-density solve sweeps Gauss-Seidel: ``dfsph.sweep`` gauss_seidel, or
+        auto once a solve has taken more than its least iterations. A sweep costs about 1.3 Jacobi
+        iterations and leaves about half the error, so sweeps pay where Jacobi needs more than its least
+        iterations (deep water: the fountain over 0.15 m of basin water took 4.5 Jacobi iterations a
+        step) and cost where it stops at them (shallow water: the pressure stage up to a tenth dearer;
+        docs/speed.md, *Twenty-seventh session*). Not back: the two stop at their least on different
+        pressures, and a tank at rest whose steps went back and forth churned (0.0375 m: a
+        pressure-profile error of 0.53 rho0 g H and 0.066 m/s, against 0.06 and 0.015 either way)."""
+        v = self.sim.values
+        mode = v["dfsph.sweep"]
+        return mode == "gauss_seidel" or (mode == "auto" and (self.sweeping or
+                                                              self.iterations > v["dfsph.min_iterations"]))
 
     def damping_sound_speed(self) -> float:
         """The speed of sound whose CFL step is this step: cfl spacing / dt [m/s]. DFSPH has no sound
@@ -691,8 +692,7 @@ class DFSPH(PressureSolver):
             self.pairs.update(sim, v["dfsph.pair_rows"], viscous=nu > 0.0)
             c = self.pairs
             dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, self.factor)
-            mode = v["dfsph.sweep"]
-            self.sweeping = mode == "gauss_seidel" or (mode == "auto" and self.sweeping)
+            self.sweeping = self._sweeps()
             if self.sweeping:
                 self.plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
                 np.divide(1.0, a["mass"][:n], out=self.inv_mass[:n])
@@ -717,9 +717,6 @@ class DFSPH(PressureSolver):
             self.iterations, self.density_error = self._solve(self.vstar, dt, False, self.k,
                                                               v["dfsph.density_tolerance"], reference)
             self.compression_step = max(dt, reference - dt)
-            self.swept = self.sweeping
-            if v["dfsph.sweep"] == "auto":
-                self.sweeping = self._sweep_next(self.sweeping, self.iterations)
             _finish(a["velocity"], self.vstar, n, dt, a["acceleration"], self.ksum, a["density"], rho0,
                     self.kappa, a["pressure"])
         sim.integrate(dt)
