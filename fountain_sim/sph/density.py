@@ -31,20 +31,21 @@ from .kernels import FASTMATH, LIGHT_PARALLEL_MIN, kernel_w, slot
 ROW_CHUNK = 64
 
 
-#: slab axes of the pair pass on more than one thread (``_slab_plan`` chooses)
-SLABS_Z, SLABS_Y = 0, 1
+#: slab layouts of the pair pass on more than one thread (``_slab_plan`` chooses): slabs of cell layers
+#: in z, slabs of rows in y, or runs of the sorted particles
+SLABS_Z, SLABS_Y, SLABS_RUNS = 0, 1, 2
 
 
 @njit(cache=True)
-def _slab_plan(cell, n, dims, layers, rows, workers, starts):
-    """Which slabs the pair pass deals to its ``workers`` threads: SLABS_Y when slabs of ``rows`` rows
-    in y would share the particles out better than slabs of ``layers`` layers in z, else SLABS_Z. For
-    each, the particles of the busiest worker summed over the phases (the parallel pass's critical
-    path), with the slabs dealt out as _density_and_lists deals them. Water lying flat (a basin, a dam
-    break that has spread) fills few z slabs. Also fills starts[z], the first sorted slot of cell layer
-    z (starts[dims[2]] = n). One pass over the sorted cells that follows the row boundaries: 0.08 ms at
-    32,768 particles (a first version that divided per particle for its layer and row made the peer
-    dam break's density stage slower, not faster)."""
+def _slab_plan(cell, n, dims, reach, layers, rows, workers, starts, runs):
+    """Which slabs the pair pass deals to its ``workers`` threads: of SLABS_Z (slabs of ``layers``
+    layers), SLABS_Y (slabs of ``rows`` rows) and SLABS_RUNS (``_balanced_runs``, where the water is deep
+    enough for them), the one whose busiest worker, summed over the phases (the parallel pass's
+    critical path), has the fewest particles, with the slabs dealt out as _density_and_lists deals them.
+    Water lying flat (a basin, a dam break that has spread) fills few z slabs. Also fills starts[z], the
+    first sorted slot of cell layer z (starts[dims[2]] = n), and ``runs``. One pass over the sorted
+    cells that follows the row boundaries: 0.08 ms at 32,768 particles (a first version that divided
+    per particle for its layer and row made the peer dam break's density stage slower, not faster)."""
     in_z = np.zeros(dims[2], dtype=np.int64)
     in_y = np.zeros(dims[1], dtype=np.int64)
     row = cell[0] // dims[0] if n > 0 else 0
@@ -63,7 +64,7 @@ def _slab_plan(cell, n, dims, layers, rows, workers, starts):
         in_z[cz] += 1
         in_y[cy] += 1
     starts[cz + 1:] = n
-    costs = np.zeros(2, dtype=np.int64)
+    costs = np.zeros(3, dtype=np.int64)
     load = np.zeros(workers, dtype=np.int64)
     for axis in range(2):
         counts = in_z if axis == SLABS_Z else in_y
@@ -76,7 +77,46 @@ def _slab_plan(cell, n, dims, layers, rows, workers, starts):
                 if s % phases == phase:
                     load[(s // phases) % workers] += counts[c]
             costs[axis] += load.max()
-    return SLABS_Y if costs[SLABS_Y] < costs[SLABS_Z] else SLABS_Z
+    costs[SLABS_RUNS] = _balanced_runs(cell, n, dims, reach, workers, runs)
+    best = SLABS_Z
+    for axis in (SLABS_Y, SLABS_RUNS):
+        if costs[axis] < costs[best]:
+            best = axis
+    return best
+
+
+@njit(cache=True)
+def _balanced_runs(cell, n, dims, reach, workers, runs):
+    """Cut the sorted particles into 2 ``workers`` runs of about n / (2 workers) each, at cell
+    boundaries (runs[c] the first slot of run c, runs[2 workers] = n), for the pair pass to take the even
+    runs in one phase and the odd ones in the next, a run to a worker. Particle i's forward pairs
+    write only to slots after i, in cells at most W = reach (dims_x dims_y + dims_x + 1) after its own,
+    so two runs of a phase never write one row where the run between them spans more than W cells
+    (the cell after it more than W past the cell before it). Returns the critical path (the largest
+    run of each phase, summed), or n * workers + 1 (more than any slab plan) where a run between two
+    others is too thin: water too shallow for the cuts, which z or y slabs then deal (the runs are then
+    one, all of it, so that a pass told to take them is still right)."""
+    chunks = 2 * workers
+    runs[0] = 0
+    runs[chunks] = n
+    for c in range(1, chunks):
+        b = max((c * n) // chunks, runs[c - 1])
+        while 0 < b < n and cell[b] == cell[b - 1]:
+            b += 1
+        runs[c] = b
+    reach_cells = reach * (dims[0] * dims[1] + dims[0] + 1)
+    for c in range(1, chunks - 1):
+        a, e = runs[c], runs[c + 1]
+        if 0 < a and e < n and cell[e] - cell[a - 1] <= reach_cells:
+            runs[1:] = n
+            return n * workers + 1
+    cost = 0
+    for phase in range(2):
+        most = 0
+        for c in range(phase, chunks, 2):
+            most = max(most, runs[c + 1] - runs[c])
+        cost += most
+    return cost
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -98,6 +138,11 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
     above run from -reach to +reach), so two slabs of one phase, three slabs apart, never write one row.
     A slab is one run of sorted slots per layer (``starts``: the layers' first slots). For water lying
     flat, as in the fountain's basin (``_slab_plan`` chooses).
+
+    SLABS_RUNS: ``starts`` holds 2 ``workers`` + 1 cuts of the sorted slots (``_balanced_runs``); worker w
+    takes run 2 w, then, in the second phase, run 2 w + 1. The cuts fall where the particles do, not on
+    the layers, so each worker gets as many particles in each phase (the peer dam break's layers hold
+    up to a fifth of its water, so its best z slabs gave one worker 1.17 x its share).
     """
     self_w = kernel_w(0.0, h, kind)
     if n < LIGHT_PARALLEL_MIN:
@@ -111,6 +156,14 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
     if n == 0:
         return
     plane = dims[0] * dims[1]
+    if axis == SLABS_RUNS:
+        for phase in range(2):
+            for worker in prange(workers):
+                c = 2 * worker + phase
+                if starts[c] < starts[c + 1]:
+                    _slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bfirst,
+                                bspans, brows, nbr, nbr_count, wnbr, wnbr_count, out, starts[c], starts[c + 1])
+        return
     if axis == SLABS_Y:
         z_first = cell[0] // plane
         z_last = cell[n - 1] // plane
@@ -285,6 +338,7 @@ class NeighbourLists:
         self.fullest = 0
         self.fullest_wall = 0
         self._starts = np.zeros(0, dtype=np.int64)  # the cell layers' first sorted slots (SLABS_Y)
+        self._runs = np.zeros(0, dtype=np.int64)  # the cuts of SLABS_RUNS
         self.nbr = np.zeros((0, self.width), dtype=np.int32)
         self.reserve(capacity)
 
@@ -301,7 +355,8 @@ class NeighbourLists:
 
     def slab_layout(self, grid, n: int, layers: int | None = None, axis: int | None = None) -> tuple[int, int, int]:
         """(thickness, workers, axis) of the density pass's slabs for ``grid``'s first n sorted particles
-        (``density``'s ``layers`` and ``axis``; also fills the layers' starts that y slabs need)."""
+        (``density``'s ``layers`` and ``axis``; also fills the layers' starts that y slabs need and the
+        cuts of the runs)."""
         workers = numba.get_num_threads()
         if layers is None:
             layers = int(grid.dims[2]) if workers == 1 else grid.reach
@@ -310,8 +365,11 @@ class NeighbourLists:
             rows = layers
         if self._starts.size < grid.dims[2] + 1:
             self._starts = np.zeros(grid.dims[2] + 1, dtype=np.int64)
-        if axis == SLABS_Y or (axis is None and workers > 1):  # y slabs need the layers' starts
-            planned = _slab_plan(grid.cell, n, grid.dims, layers, rows, workers, self._starts)
+        if self._runs.size != 2 * workers + 1:
+            self._runs = np.zeros(2 * workers + 1, dtype=np.int64)
+        if axis in (SLABS_Y, SLABS_RUNS) or (axis is None and workers > 1):  # they need the plan's tables
+            planned = _slab_plan(grid.cell, n, grid.dims, grid.reach, layers, rows, workers, self._starts,
+                                 self._runs)
             axis = planned if axis is None else axis
         elif axis is None:
             axis = SLABS_Z
@@ -329,7 +387,8 @@ class NeighbourLists:
         while True:
             _density_and_lists(pos, mass, n, grid.cell, grid.span, grid.dims, grid.lo, grid.cell_size,
                                grid.reach, h, kind, walls.position, walls.psi, walls.first, walls.spans,
-                               walls.rows, thickness, workers, axis, self._starts, self.nbr, self.count,
+                               walls.rows, thickness, workers, axis,
+                               self._runs if axis == SLABS_RUNS else self._starts, self.nbr, self.count,
                                self.wall_nbr, self.wall_count, out)
             self.fullest = int(self.count[:n].max()) if n else 0
             self.fullest_wall = int(self.wall_count[:n].max()) if n else 0

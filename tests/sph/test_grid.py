@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from fountain_sim.sph.boundary import BoundaryParticles
-from fountain_sim.sph.density import SLABS_Y, SLABS_Z, NeighbourLists, _slab_plan
+from fountain_sim.sph.density import SLABS_RUNS, SLABS_Y, SLABS_Z, NeighbourLists, _slab_plan
 from fountain_sim.sph.grid import INSERTION_SORT_MAX, UniformGrid
 
 
@@ -37,7 +37,7 @@ def grid_neighbours(points, lo, hi, radius, reach=1, layers=None, axis=None):
 
 @pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("slabs", ["one", "thinnest"])
-@pytest.mark.parametrize("axis", [SLABS_Z, SLABS_Y])
+@pytest.mark.parametrize("axis", [SLABS_Z, SLABS_Y, SLABS_RUNS])
 def test_random_points_match_brute_force(reach, slabs, axis):
     """Both slab layouts of the pair pass (one thread: one slab; more: slabs of ``reach`` layers),
     in z and in y."""
@@ -49,7 +49,7 @@ def test_random_points_match_brute_force(reach, slabs, axis):
 
 @pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("layers", [None, 1])
-@pytest.mark.parametrize("axis", [None, SLABS_Y])
+@pytest.mark.parametrize("axis", [None, SLABS_Y, SLABS_RUNS])
 def test_points_on_cell_faces_domain_edges_and_outside(reach, layers, axis):
     """Exact cell-face coordinates, the domain faces, and points far outside the grid are all found."""
     rng = np.random.default_rng(1)
@@ -105,7 +105,7 @@ def test_degenerate_grid_one_cell():
 
 @pytest.mark.parametrize("reach", [1, 2])
 @pytest.mark.parametrize("layers", [None, 1, 2])
-@pytest.mark.parametrize("axis", [SLABS_Z, SLABS_Y])
+@pytest.mark.parametrize("axis", [SLABS_Z, SLABS_Y, SLABS_RUNS])
 def test_density_and_wall_lists_match_brute_force(reach, layers, axis):
     """Density (each fluid pair visited once, added to both) and the wall lists, against direct sums,
     with particles and walls inside and outside the grid."""
@@ -161,20 +161,33 @@ def test_wall_lists_on_half_cell_faces_and_outside_the_grid(reach):
     assert sum(map(len, found)) > n
 
 
-def test_the_threads_slab_flat_water_in_y_and_a_tall_column_in_z():
-    """The pair pass deals slabs across the axis that shares the particles out better: a basin's
-    water lies in two cell layers (z slabs would give one thread all of it), a column stands in few rows."""
+def test_the_threads_slab_flat_water_in_y_and_cut_deep_water_into_even_runs():
+    """The pair pass deals the particles across the layout that shares them out better: a basin's water
+    lies in two cell layers (z slabs would give one thread all of it, and it is too shallow for runs: a
+    run between two others must span more than a layer and a row of cells); deep water, denser at the
+    bottom as a dam break's is (its layers' shares differ, so z slabs cannot split it evenly), is cut
+    into four runs of about a quarter each, at cell boundaries, each inner run thick enough."""
     rng = np.random.default_rng(5)
     lo, hi, h = np.zeros(3), np.ones(3), 0.05
     flat = np.c_[rng.uniform(0.0, 1.0, (3000, 2)), rng.uniform(0.0, 0.09, 3000)]
-    column = np.c_[rng.uniform(0.0, 1.0, 3000), rng.uniform(0.45, 0.55, 3000), rng.uniform(0.0, 1.0, 3000)]
-    for pts, expected in ((flat, SLABS_Y), (column, SLABS_Z)):
-        grid = UniformGrid(lo, hi, h, len(pts), 1)
-        grid.sort(pts, len(pts))
+    deep = np.c_[rng.uniform(0.0, 1.0, (6000, 2)), 0.5 * rng.uniform(0.0, 1.0, 6000) ** 2]
+    for pts, expected in ((flat, SLABS_Y), (deep, SLABS_RUNS)):
+        n = len(pts)
+        grid = UniformGrid(lo, hi, h, n, 1)
+        grid.sort(pts, n)
         starts = np.zeros(grid.dims[2] + 1, dtype=np.int64)
-        assert _slab_plan(grid.cell, len(pts), grid.dims, 1, 2, 2, starts) == expected
-        layer = grid.cell[: len(pts)] // (grid.dims[0] * grid.dims[1])
+        runs = np.zeros(5, dtype=np.int64)
+        assert _slab_plan(grid.cell, n, grid.dims, 1, 1, 2, 2, starts, runs) == expected
+        layer = grid.cell[:n] // (grid.dims[0] * grid.dims[1])
         assert np.array_equal(starts, np.searchsorted(layer, np.arange(grid.dims[2] + 1)))
+        cell = grid.cell[:n]
+        if expected == SLABS_Y:
+            assert list(runs) == [0, n, n, n, n], "too shallow: one run, so a pass told to take runs is still right"
+            continue
+        assert runs[0] == 0 and runs[-1] == n and np.all(np.abs(np.diff(runs) - n / 4) < 0.01 * n)
+        assert all(cell[b] != cell[b - 1] for b in runs[1:-1]), "cut between cells"
+        reach_cells = grid.dims[0] * grid.dims[1] + grid.dims[0] + 1
+        assert all(cell[runs[c + 1]] - cell[runs[c] - 1] > reach_cells for c in (1, 2))
 
 
 def test_sparse_domain_and_repeated_sorts_leave_no_stale_cells():
