@@ -30,7 +30,7 @@ import numba
 import numpy as np
 
 import fountain_sim.sph.density as real
-from states import fountain, peer_at, slab_layout
+from states import fountain, peer_at, slab_layout, slab_table
 
 SOURCE = Path(real.__file__).read_text()
 
@@ -149,7 +149,7 @@ def main() -> None:
     def run(module, *extra):
         module._density_and_lists(a["position"], a["mass"], n, g.cell, g.span, g.dims, g.lo, g.cell_size, g.reach,
                                   sim.support, sim.kernel, w.position, w.psi, w.grid.span, thick, workers, axis,
-                                  nl._starts, nl.nbr, nl.count, nl.wall_nbr, nl.wall_count, out, *extra)
+                                  slab_table(sim, axis), nl.nbr, nl.count, nl.wall_nbr, nl.wall_count, out, *extra)
 
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.variants:

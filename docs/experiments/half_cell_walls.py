@@ -31,7 +31,7 @@ import numpy as np
 import fountain_sim.sph.density as real
 from fountain_sim.sph.boundary import wall_grid
 from fountain_sim.sph.grid import row_span
-from states import fountain, peer_at, slab_layout
+from states import fountain, peer_at, slab_layout, slab_table
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -108,7 +108,7 @@ def main() -> None:
     repeat = 30 if args.case == "peer" else 2000
     common = (a["position"], a["mass"], n, g.cell, g.span, g.dims, g.lo, g.cell_size, g.reach, sim.support, sim.kernel,
               w.position, w.psi)
-    lists = (thick, workers, axis, nl._starts, nl.nbr, nl.count, nl.wall_nbr, nl.wall_count, out)
+    lists = (thick, workers, axis, slab_table(sim, axis), nl.nbr, nl.count, nl.wall_nbr, nl.wall_count, out)
     with tempfile.TemporaryDirectory() as tmp:
         old = before(args.before, Path(tmp))
         span = wall_span(sim)

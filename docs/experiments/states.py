@@ -45,3 +45,12 @@ def slab_layout(sim) -> tuple[int, int, int]:
     """(thickness, workers, axis) of the density pass's slabs on ``sim``'s sorted state, as
     ``NeighbourLists.density`` chooses them, for a script that calls ``_density_and_lists`` itself."""
     return sim.neighbours.slab_layout(sim.grid, sim.pool.n)
+
+
+def slab_table(sim, axis: int):
+    """The table ``_density_and_lists`` takes beside ``axis`` (the layers' first slots, or the runs' cuts
+    for ``SLABS_RUNS``), after ``slab_layout``."""
+    from fountain_sim.sph.density import SLABS_RUNS
+
+    nl = sim.neighbours
+    return nl._runs if axis == SLABS_RUNS else nl._starts

@@ -24,7 +24,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from .grid import first_at_or_after, row_span, slab_gap
+from .grid import balanced_runs, first_at_or_after, reach_cells, row_span, slab_gap
 from .kernels import FASTMATH, LIGHT_PARALLEL_MIN, kernel_w, slot
 
 #: candidates a row is tested in at once (the buffer of _slab_pairs; a longer row takes several)
@@ -39,7 +39,7 @@ SLABS_Z, SLABS_Y, SLABS_RUNS = 0, 1, 2
 @njit(cache=True)
 def _slab_plan(cell, n, dims, reach, layers, rows, workers, starts, runs):
     """Which slabs the pair pass deals to its ``workers`` threads: of SLABS_Z (slabs of ``layers``
-    layers), SLABS_Y (slabs of ``rows`` rows) and SLABS_RUNS (``_balanced_runs``, where the water is deep
+    layers), SLABS_Y (slabs of ``rows`` rows) and SLABS_RUNS (``grid.balanced_runs``, where the water is deep
     enough for them), the one whose busiest worker, summed over the phases (the parallel pass's
     critical path), has the fewest particles, with the slabs dealt out as _density_and_lists deals them.
     Water lying flat (a basin, a dam break that has spread) fills few z slabs. Also fills starts[z], the
@@ -77,46 +77,16 @@ def _slab_plan(cell, n, dims, reach, layers, rows, workers, starts, runs):
                 if s % phases == phase:
                     load[(s // phases) % workers] += counts[c]
             costs[axis] += load.max()
-    costs[SLABS_RUNS] = _balanced_runs(cell, n, dims, reach, workers, runs)
+    # forward pairs write only to slots after i, within reach_cells of its cell: runs a run apart are safe
+    # where that run spans more than it
+    costs[SLABS_RUNS] = balanced_runs(cell, n, 2, workers, reach_cells(dims, reach), runs)
+    if costs[SLABS_RUNS] < 0:
+        costs[SLABS_RUNS] = n * workers + 1  # too thin: more than any slab plan
     best = SLABS_Z
     for axis in (SLABS_Y, SLABS_RUNS):
         if costs[axis] < costs[best]:
             best = axis
     return best
-
-
-@njit(cache=True)
-def _balanced_runs(cell, n, dims, reach, workers, runs):
-    """Cut the sorted particles into 2 ``workers`` runs of about n / (2 workers) each, at cell
-    boundaries (runs[c] the first slot of run c, runs[2 workers] = n), for the pair pass to take the even
-    runs in one phase and the odd ones in the next, a run to a worker. Particle i's forward pairs
-    write only to slots after i, in cells at most W = reach (dims_x dims_y + dims_x + 1) after its own,
-    so two runs of a phase never write one row where the run between them spans more than W cells
-    (the cell after it more than W past the cell before it). Returns the critical path (the largest
-    run of each phase, summed), or n * workers + 1 (more than any slab plan) where a run between two
-    others is too thin: water too shallow for the cuts, which z or y slabs then deal (the runs are then
-    one, all of it, so that a pass told to take them is still right)."""
-    chunks = 2 * workers
-    runs[0] = 0
-    runs[chunks] = n
-    for c in range(1, chunks):
-        b = max((c * n) // chunks, runs[c - 1])
-        while 0 < b < n and cell[b] == cell[b - 1]:
-            b += 1
-        runs[c] = b
-    reach_cells = reach * (dims[0] * dims[1] + dims[0] + 1)
-    for c in range(1, chunks - 1):
-        a, e = runs[c], runs[c + 1]
-        if 0 < a and e < n and cell[e] - cell[a - 1] <= reach_cells:
-            runs[1:] = n
-            return n * workers + 1
-    cost = 0
-    for phase in range(2):
-        most = 0
-        for c in range(phase, chunks, 2):
-            most = max(most, runs[c + 1] - runs[c])
-        cost += most
-    return cost
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -139,7 +109,7 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
     A slab is one run of sorted slots per layer (``starts``: the layers' first slots). For water lying
     flat, as in the fountain's basin (``_slab_plan`` chooses).
 
-    SLABS_RUNS: ``starts`` holds 2 ``workers`` + 1 cuts of the sorted slots (``_balanced_runs``); worker w
+    SLABS_RUNS: ``starts`` holds 2 ``workers`` + 1 cuts of the sorted slots (``grid.balanced_runs``); worker w
     takes run 2 w, then, in the second phase, run 2 w + 1. The cuts fall where the particles do, not on
     the layers, so each worker gets as many particles in each phase (the peer dam break's layers hold
     up to a fifth of its water, so its best z slabs gave one worker 1.17 x its share).

@@ -64,6 +64,46 @@ def first_at_or_after(sorted_cell, n, c):
 
 
 @njit(cache=True, inline="always")
+def reach_cells(dims, reach):
+    """How far apart in cell index two cells within ``reach`` cells of each other on every axis can lie:
+    reach (dims_x dims_y + dims_x + 1) (the cells are numbered x fastest, then y, then z)."""
+    return reach * (dims[0] * dims[1] + dims[0] + 1)
+
+
+@njit(cache=True)
+def balanced_runs(cell, n, phases, per_phase, gap, runs):
+    """Cut the first n sorted particles (``cell`` their cells, ascending) into phases x per_phase runs of
+    about n / (phases per_phase) each, cut between cells: runs[c] the first slot of run c, runs[-1] = n.
+    Run c belongs to phase c mod phases, so the runs of one phase lie phases - 1 runs apart. A pass that
+    takes a phase's runs at once is safe where the runs between two of them span more than ``gap`` cells
+    (the first cell of the later run more than ``gap`` after the last cell of the earlier): a pass that
+    touches cells up to d away in cell index (``reach_cells``) needs d for writes forward only, 2 d for
+    reads and writes both ways. Returns the critical path, the largest run of each phase summed (the
+    particles of the busiest worker), or -1 where the water is too thin for the cuts: then the runs
+    are one, all of it (runs[1:] = n), so that a pass told to take them is still right."""
+    total = phases * per_phase
+    runs[0] = 0
+    runs[total] = n
+    for c in range(1, total):
+        b = max((c * n) // total, runs[c - 1])
+        while 0 < b < n and cell[b] == cell[b - 1]:
+            b += 1
+        runs[c] = b
+    for c in range(total - phases):
+        last, next_first = runs[c + 1], runs[c + phases]  # run c ends before last; run c + phases starts at next_first
+        if 0 < last and next_first < n and cell[next_first] - cell[last - 1] <= gap:
+            runs[1:] = n
+            return -1
+    cost = 0
+    for phase in range(phases):
+        most = 0
+        for c in range(phase, total, phases):
+            most = max(most, runs[c + 1] - runs[c])
+        cost += most
+    return cost
+
+
+@njit(cache=True, inline="always")
 def slab_gap(coord, c, lo, cell, count):
     """Distance from ``coord`` to the slab of cell index c along one axis (0 inside). Border slabs
     extend to infinity outward, since particles outside the grid are binned there."""
