@@ -9,7 +9,7 @@ import pytest
 from fountain_sim.bench.peers import case_scene
 from fountain_sim.sph import Simulation
 from fountain_sim.sph.solvers.dfsph import (RESIDUAL_BLOCKS, _gauss_seidel, _jacobi, dfsph_errors, dfsph_factors,
-                                            dfsph_sweep, sweep_plan)
+                                            dfsph_sweep, sweep_bands, sweep_plan)
 
 
 def _prepared(seconds: float = 0.25, n_side: int = 16):
@@ -37,20 +37,44 @@ def _slab_of(sim, plan) -> np.ndarray:
 
 
 @pytest.mark.parametrize("seconds", [0.0, 0.6])
-def test_the_sweep_plan_covers_every_particle_once_and_neighbours_lie_in_adjacent_slabs(seconds):
-    """Every particle is in exactly one slab, and every neighbour pair lies in one slab or two adjacent
-    ones: two slabs of a phase (three apart) then share no neighbourhood, which is what lets threads
-    sweep them at once. At 0 s the block stands tall (z slabs), at 0.6 s it has spread (y slabs)."""
+def test_the_sweep_plan_covers_every_particle_once_and_slabs_of_a_phase_share_no_neighbourhood(seconds):
+    """Every particle is in exactly one slab, and no particle is in or next to two slabs of one phase:
+    what lets threads sweep them at once. At 0 s the block stands 8 layers tall, and the plan cuts it
+    into six runs of equal counts (``grid.balanced_runs``); at 0.6 s it has spread, into slabs of rows."""
     sim = _prepared(seconds)
-    plan = sweep_plan(sim.grid.cell, sim.pool.n, sim.grid.dims, sim.grid.reach)
+    n = sim.pool.n
+    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
     slab = _slab_of(sim, plan)
     assert (slab >= 0).all()
     nl = sim.neighbours
-    rows = np.repeat(np.arange(sim.pool.n), nl.count[:sim.pool.n])
-    cols = np.concatenate([nl.nbr[i, :nl.count[i]] for i in range(sim.pool.n)])
-    assert rows.size > 10 * sim.pool.n
-    assert np.abs(slab[rows] - slab[cols]).max() <= 1
-    assert plan[3] >= 6  # enough slabs for two threads to share each phase
+    rows = np.repeat(np.arange(n), nl.count[:n])
+    cols = np.concatenate([nl.nbr[i, :nl.count[i]] for i in range(n)])
+    assert rows.size > 10 * n
+    touched = np.zeros((plan[3], n), dtype=bool)  # the particles a slab's sweep reads or writes
+    touched[slab, np.arange(n)] = True
+    touched[slab[rows], cols] = True
+    for phase in range(3):
+        assert touched[phase::3].sum(axis=0).max() <= 1
+    starts, ends, first, slabs = plan
+    if seconds == 0.0:
+        assert slabs == 6 and list(first) == list(range(7))
+        assert np.all(np.abs((ends - starts) - n / 6) < 0.01 * n)
+    else:
+        assert slabs >= 6 and len(starts) > slabs  # enough slabs for two threads to share each phase
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_each_thread_sweeps_one_band_of_adjacent_slabs_of_about_its_share(workers):
+    """``sweep_bands``: the slabs cut into one band per thread, in order, each holding its share of the
+    particles to within one slab's."""
+    sim = _prepared(0.6)
+    n = sim.pool.n
+    starts, ends, first, slabs = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+    band = sweep_bands(starts, ends, first, slabs, workers)
+    assert band[0] == 0 and band[-1] == slabs and np.all(np.diff(band) > 0)
+    size = np.array([sum(ends[r] - starts[r] for r in range(first[s], first[s + 1])) for s in range(slabs)])
+    held = np.array([size[band[w]:band[w + 1]].sum() for w in range(workers)])
+    assert held.sum() == n and np.all(np.abs(held - n / workers) <= size.max())
 
 
 def _sweep(sim, plan, vel, ksum, divergence: bool, dt: float = 2e-3):

@@ -89,6 +89,7 @@ from numba import njit, prange
 
 from ...settings import Setting
 from ..effects import Viscosity, viscosity_from_rows
+from ..grid import balanced_runs, reach_cells
 from ..kernels import FASTMATH, LIGHT_PARALLEL_MIN, slot
 from ..pairs import DEFAULT_ENTRIES, ENTRY_TYPES, PairCache
 from .base import PressureSolver
@@ -245,13 +246,18 @@ PLAN_WORKERS = 2
 
 @njit(cache=True)
 def sweep_plan(cell, n, dims, thick):
-    """The slabs of a Gauss-Seidel sweep: slabs of ``thick`` cell layers in z, or rows in y through
-    all layers, whichever shares the particles out better between PLAN_WORKERS threads over three
-    phases (slab s in phase s mod 3). With ``thick`` cells at least a support radius h, two slabs of one
+    """The slabs of a Gauss-Seidel sweep: slabs of ``thick`` cell layers in z, rows in y through all
+    layers, or runs of the sorted particles (``grid.balanced_runs``: 3 PLAN_WORKERS runs of equal
+    counts, where the water is deep enough), whichever shares the particles out better between
+    PLAN_WORKERS threads over three phases (slab s in phase s mod 3; each thread sweeps its band of
+    adjacent slabs, ``sweep_bands``). With ``thick`` cells at least a support radius h, two slabs of one
     phase lie two slabs (>= 2 h) apart, so no particle is a neighbour of both: threads sweep them at
-    once without touching one velocity. Returns (starts, ends, first, slabs): slab s is the sorted
-    particle runs r in first[s]..first[s+1]-1, each starts[r]..ends[r]-1, in ascending order (its
-    layers bottom up). One pass over the sorted particles that divides only where the cell changes."""
+    once without touching one velocity; two runs of one phase, where the two runs between them span more
+    than twice ``grid.reach_cells``. The runs cut where the particles are, not on the layers, for water
+    in few layers of uneven counts (the peer dam break's block, 16 layers tall). Returns (starts, ends, first,
+    slabs): slab s is the sorted particle runs r in first[s]..first[s+1]-1, each starts[r]..ends[r]-1,
+    in ascending order (its layers bottom up). One pass over the sorted particles that divides only
+    where the cell changes."""
     plane = dims[0] * dims[1]
     nz = (dims[2] + thick - 1) // thick
     ny = (dims[1] + thick - 1) // thick
@@ -272,12 +278,23 @@ def sweep_plan(cell, n, dims, thick):
     load = np.zeros(PLAN_WORKERS, dtype=np.int64)
     for axis in range(2):
         counts = in_z if axis == SWEEP_Z else in_y
-        for phase in range(3):
+        total = counts.sum()
+        for phase in range(3):  # each worker's band as sweep_bands cuts it
             load[:] = 0
-            for s in range(phase, counts.size, 3):
-                load[(s // 3) % PLAN_WORKERS] += counts[s]
+            seen = 0
+            w = 0
+            for s in range(counts.size):
+                if s % 3 == phase:
+                    load[w] += counts[s]
+                seen += counts[s]
+                while w < PLAN_WORKERS - 1 and seen * PLAN_WORKERS >= (w + 1) * total:
+                    w += 1
             cost[axis] += load.max()
     axis = SWEEP_Y if cost[SWEEP_Y] < cost[SWEEP_Z] else SWEEP_Z
+    cuts = np.empty(3 * PLAN_WORKERS + 1, dtype=np.int64)
+    critical = balanced_runs(cell, n, 3, PLAN_WORKERS, 2 * reach_cells(dims, thick), cuts)
+    if 0 <= critical < cost[axis]:  # one run a slab
+        return cuts[:-1].copy(), cuts[1:].copy(), np.arange(3 * PLAN_WORKERS + 1), 3 * PLAN_WORKERS
     slabs = ny if axis == SWEEP_Y else nz
     # the runs of equal slab in sorted order (one per slab in z; one per layer and slab in y)
     starts = np.empty(max(n, 1), dtype=np.int64)
@@ -382,14 +399,15 @@ def dfsph_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wnbr_cou
                 wall_sum, wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass, scale,
                 lift, vel, ksum, partial):
     """One projected Gauss-Seidel sweep over ``sweep_plan``'s slabs: three phases, each of the
-    ``workers`` threads taking every workers-th slab of a phase, a slab's particles in sorted order.
-    Slabs of a phase share no particle's neighbourhood, so the result is the one-thread result.
-    Returns the residual the sweep met (each particle's error just before its update, as
+    ``workers`` threads taking the slabs of a phase within its band (``sweep_bands``), a slab's particles
+    in sorted order. Slabs of a phase share no particle's neighbourhood, so the result is the one-thread
+    result. Returns the residual the sweep met (each particle's error just before its update, as
     ``dfsph_errors`` sums it), summed per slab into ``partial`` (``slabs`` values) and then in slab
     order: the same sum at any thread count."""
+    band = sweep_bands(starts, ends, first, slabs, workers)
     for phase in range(3):
         for w in prange(workers):
-            for s in range(phase + 3 * w, slabs, 3 * workers):
+            for s in range(band[w] + (phase - band[w]) % 3, band[w + 1], 3):
                 part = 0.0
                 for r in range(first[s], first[s + 1]):
                     for i in range(starts[r], ends[r]):
@@ -401,6 +419,34 @@ def dfsph_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wnbr_cou
     for s in range(slabs):
         total += partial[s]
     return total
+
+
+@njit(cache=True)
+def sweep_bands(starts, ends, first, slabs, workers):
+    """The slabs each of ``workers`` threads sweeps: one band of adjacent slabs each, band[w]..band[w+1]-1,
+    of about equal particle counts, the same in every phase. A thread then sweeps one region of the
+    water in all three phases and the velocities it writes stay in its core's cache: dealing each phase's
+    slabs round the threads (every workers-th slab) moved them between the cores from phase to phase,
+    and the peer dam break's sweep at 0.5 s took 1.44-1.56 ms at 2 threads against 1.31-1.34 in bands
+    (2.2-2.4 at 1 thread; docs/speed.md, *Twenty-eighth session*)."""
+    count = 0
+    for r in range(first[slabs]):
+        count += ends[r] - starts[r]
+    band = np.empty(workers + 1, dtype=np.int64)
+    band[0] = 0
+    band[workers] = slabs
+    seen = 0
+    w = 1
+    for s in range(slabs):
+        for r in range(first[s], first[s + 1]):
+            seen += ends[r] - starts[r]
+        while w < workers and seen * workers >= w * count:
+            band[w] = s + 1
+            w += 1
+    while w < workers:
+        band[w] = slabs
+        w += 1
+    return band
 
 
 @njit(cache=True, parallel=True)
