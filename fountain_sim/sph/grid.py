@@ -311,6 +311,11 @@ class UniformGrid:
         self._sorts += 1
         return self.order[:n]
 
+    def occupied_cells(self) -> tuple[np.ndarray, int, np.ndarray]:
+        """(occupied, m, starts) of the last sort: its m occupied cells in sorted order, occupied[:m], and
+        their first sorted slots, starts[:m + 1] (starts[m] = n)."""
+        return self._occupied, self.occupied_count, self._starts
+
     def row_slots(self) -> np.ndarray:
         """(rows, 2) int32: each row of cells' sorted slots [first, end) after the last sort (row y + dims[1] z;
         (0, 0) when empty), built on the first call after each sort: a search past the support radius walks

@@ -43,7 +43,7 @@ def test_the_sweep_plan_covers_every_particle_once_and_slabs_of_a_phase_share_no
     into six runs of equal counts (``grid.balanced_runs``); at 0.6 s it has spread, into slabs of rows."""
     sim = _prepared(seconds)
     n = sim.pool.n
-    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach, *sim.grid.occupied_cells())
     slab = _slab_of(sim, plan)
     assert (slab >= 0).all()
     nl = sim.neighbours
@@ -69,7 +69,7 @@ def test_each_thread_sweeps_one_band_of_adjacent_slabs_of_about_its_share(worker
     particles to within one slab's."""
     sim = _prepared(0.6)
     n = sim.pool.n
-    starts, ends, first, slabs = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+    starts, ends, first, slabs = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach, *sim.grid.occupied_cells())
     band = sweep_bands(starts, ends, first, slabs, workers)
     assert band[0] == 0 and band[-1] == slabs and np.all(np.diff(band) > 0)
     size = np.array([sum(ends[r] - starts[r] for r in range(first[s], first[s + 1])) for s in range(slabs)])
@@ -100,7 +100,7 @@ def test_a_sweep_gives_the_same_bits_on_one_and_two_threads():
         pytest.fail("this test needs numba to have at least 2 threads (NUMBA_NUM_THREADS)")
     sim = _prepared(0.4)
     n = sim.pool.n
-    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach, *sim.grid.occupied_cells())
     base = sim.pool.arrays["velocity"][:n].copy()
     results = []
     before = numba.get_num_threads()
@@ -126,7 +126,7 @@ def test_divergence_sweeps_only_take_kinetic_energy_out_and_shrink_the_residual(
     residual falls."""
     sim = _prepared(0.3)
     n, a = sim.pool.n, sim.pool.arrays
-    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach, *sim.grid.occupied_cells())
     mass = a["mass"][:n]
     vel = a["velocity"][:n].copy()
     ksum = np.zeros(n)
@@ -149,7 +149,7 @@ def test_fluid_pairs_keep_momentum_through_a_sweep():
     neighbour's term carries m_i / m_j): total momentum is unchanged to rounding."""
     sim = _prepared(0.3)
     n, a, nl = sim.pool.n, sim.pool.arrays, sim.neighbours
-    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+    plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach, *sim.grid.occupied_cells())
     nl.wall_count[:n] = 0  # this state as if no wall were near (the pair cache's wall sums too)
     sim.solver.pairs.wall_sum[:n] = 0.0
     sim.solver.pairs.wall_up_sum[:n] = 0.0
@@ -189,7 +189,7 @@ def test_a_solve_stops_on_the_error_its_last_iteration_started_from(sweep):
     if sweep == "jacobi":
         first = _residual(sim, vel0, np.zeros(n), False, dt)
     else:
-        plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+        plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach, *sim.grid.occupied_cells())
         first = _sweep(sim, plan, vel0.copy(), np.zeros(n), divergence=False, dt=dt)
     assert first > 0.0
     vel, ksum, k = vel0.copy(), np.zeros(n), np.zeros(n)

@@ -245,7 +245,7 @@ PLAN_WORKERS = 2
 
 
 @njit(cache=True)
-def sweep_plan(cell, n, dims, thick):
+def sweep_plan(cell, n, dims, thick, occupied, m, cell_start):
     """The slabs of a Gauss-Seidel sweep: slabs of ``thick`` cell layers in z, rows in y through all
     layers, or runs of the sorted particles (``grid.balanced_runs``: 3 PLAN_WORKERS runs of equal
     counts, where the water is deep enough), whichever shares the particles out better between
@@ -256,24 +256,19 @@ def sweep_plan(cell, n, dims, thick):
     than twice ``grid.reach_cells``. The runs cut where the particles are, not on the layers, for water
     in few layers of uneven counts (the peer dam break's block, 16 layers tall). Returns (starts, ends, first,
     slabs): slab s is the sorted particle runs r in first[s]..first[s+1]-1, each starts[r]..ends[r]-1,
-    in ascending order (its layers bottom up). One pass over the sorted particles that divides only
-    where the cell changes."""
+    in ascending order (its layers bottom up). ``occupied`` and ``cell_start``: the grid's m occupied
+    cells in sorted order and their first slots (``UniformGrid.occupied_cells``), which the plan walks
+    instead of the particles (the same plan: the peer dam break's at 0.5 s 0.14 -> 0.09 ms)."""
     plane = dims[0] * dims[1]
     nz = (dims[2] + thick - 1) // thick
     ny = (dims[1] + thick - 1) // thick
     in_z = np.zeros(nz, dtype=np.int64)
     in_y = np.zeros(ny, dtype=np.int64)
-    prev = -1
-    sz = 0
-    sy = 0
-    for i in range(n):
-        c = cell[i]
-        if c != prev:
-            prev = c
-            sz = c // plane // thick
-            sy = (c // dims[0]) % dims[1] // thick
-        in_z[sz] += 1
-        in_y[sy] += 1
+    for q in range(m):
+        c = occupied[q]
+        held = cell_start[q + 1] - cell_start[q]
+        in_z[c // plane // thick] += held
+        in_y[(c // dims[0]) % dims[1] // thick] += held
     cost = np.zeros(2, dtype=np.int64)
     load = np.zeros(PLAN_WORKERS, dtype=np.int64)
     for axis in range(2):
@@ -297,24 +292,21 @@ def sweep_plan(cell, n, dims, thick):
         return cuts[:-1].copy(), cuts[1:].copy(), np.arange(3 * PLAN_WORKERS + 1), 3 * PLAN_WORKERS
     slabs = ny if axis == SWEEP_Y else nz
     # the runs of equal slab in sorted order (one per slab in z; one per layer and slab in y)
-    starts = np.empty(max(n, 1), dtype=np.int64)
-    ends = np.empty(max(n, 1), dtype=np.int64)
-    slab_of = np.empty(max(n, 1), dtype=np.int64)
+    starts = np.empty(max(m, 1), dtype=np.int64)
+    ends = np.empty(max(m, 1), dtype=np.int64)
+    slab_of = np.empty(max(m, 1), dtype=np.int64)
     runs = 0
-    prev = -1
     cur = -1
-    for i in range(n):
-        c = cell[i]
-        if c != prev:
-            prev = c
-            s = c // plane // thick if axis == SWEEP_Z else (c // dims[0]) % dims[1] // thick
-            if s != cur:
-                if runs > 0:
-                    ends[runs - 1] = i
-                starts[runs] = i
-                slab_of[runs] = s
-                runs += 1
-                cur = s
+    for q in range(m):
+        c = occupied[q]
+        s = c // plane // thick if axis == SWEEP_Z else (c // dims[0]) % dims[1] // thick
+        if s != cur:
+            if runs > 0:
+                ends[runs - 1] = cell_start[q]
+            starts[runs] = cell_start[q]
+            slab_of[runs] = s
+            runs += 1
+            cur = s
     if runs > 0:
         ends[runs - 1] = n
     # the runs by slab, in sorted order within a slab (a counting sort)
@@ -740,7 +732,7 @@ class DFSPH(PressureSolver):
             dfsph_factors(n, c.fluid_sum, c.fluid_sq, c.wall_sum, self.factor)
             self.sweeping = self._sweeps()
             if self.sweeping:
-                self.plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach)
+                self.plan = sweep_plan(sim.grid.cell, n, sim.grid.dims, sim.grid.reach, *sim.grid.occupied_cells())
                 np.divide(1.0, a["mass"][:n], out=self.inv_mass[:n])
         with sim.timed("divergence"):
             if v["dfsph.divergence_solve"]:
