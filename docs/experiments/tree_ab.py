@@ -29,6 +29,12 @@ run of each compiles, and is not counted). Prints each run's lines that hold res
   (``boundary.half_cell_tables``): the twenty-second session's change, undone.
 - ``patches/peers_closing_speeds.patch``: ``fountain_bench peers`` runs our DFSPH with ``time.step_speed:
   closing`` (nineteenth session; fewer, dearer steps, and the mean compression near the issue's 0.05 %).
+- ``patches/layer_slabs.patch``: the density pass without its runs (``SLABS_RUNS``), on z or y slabs
+  only; ``patches/round_robin_sweeps.patch``: the Gauss-Seidel sweep's slabs dealt round the threads
+  again, without bands or runs; ``patches/before_runs.patch``: the engine as the twenty-eighth session
+  found it (its changes' "before").
+- ``patches/padded_rows.patch``: DFSPH's fluid pair rows padded with zero entries to blocks of eight,
+  and the loops that sum over a row walked to the block's end (twenty-eighth session; dropped).
 """
 from __future__ import annotations
 
