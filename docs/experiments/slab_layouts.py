@@ -8,7 +8,8 @@ one state, the passes' calls interleaved in this process (docs/speed.md, *Twenty
 ``density``: the density pass (``density._density_and_lists``) on the peer dam break at each ``--at``
 second and on the DFSPH fountain of each ``--fountain`` count (``fountain_bench realtime``'s, after one
 emitter lifetime), at 2 threads with each layout, z slabs, y slabs and the runs (``SLABS_RUNS``; the runs
-are one, all of it, where the water is too shallow for them), and at 1 thread (one slab): the minimum
+are one, all of it, where the water is too shallow for them), z slabs by a prange over each phase's
+slabs (a kernel compiled here), and at 1 thread (one slab): the minimum
 and median ms of ``--rounds`` x 10 calls (200 on the fountain), and which layout ``_slab_plan`` picks.
 
 ``steps``: the peer dam break from its start, every other step's density pass on the layout the plan
@@ -17,8 +18,8 @@ from ``--start`` to ``--end`` seconds, where the plan picks the runs.
 
 ``sweeps``: one Gauss-Seidel sweep (``dfsph.dfsph_sweep``) at 2 threads on ``sweep_plan``'s plan and on
 z and y slabs built here, each slab to the thread of its band (``sweep_bands``, the engine's), and the
-chosen plan with the slabs dealt round the threads as before (every workers-th slab of a phase, a
-kernel compiled here), and at 1 thread.
+chosen plan with the slabs dealt round the threads as before (every workers-th slab of a phase) and
+by a prange over each phase's slabs (kernels compiled here, not cached), and at 1 thread.
 """
 from __future__ import annotations
 
@@ -79,6 +80,27 @@ def report(times: dict[str, list[float]]) -> None:
         print(f"  {name:28s} min {min(t):.3f}  median {float(np.median(t)):.3f} ms")
 
 
+@njit(parallel=True, fastmath=FASTMATH)
+def dynamic_z_slabs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bfirst, bspans, brows,
+                    layers, nbr, nbr_count, wnbr, wnbr_count, out):
+    """``_density_and_lists``' z slabs with a prange over each phase's slabs (numba's TBB layer hands the
+    threads contiguous blocks of it) instead of every workers-th slab pair to each thread."""
+    self_w = D.kernel_w(0.0, h, kind)
+    for i in prange(n):
+        nbr_count[i] = 0
+        out[i] = mass[i] * self_w
+    plane = dims[0] * dims[1]
+    pair_first = cell[0] // plane // (2 * layers)
+    pairs = cell[n - 1] // plane // (2 * layers) - pair_first + 1
+    for phase in range(2):
+        for pair in prange(pairs):
+            z0 = (2 * (pair_first + pair) + phase) * layers
+            z1 = min(z0 + layers, dims[2])
+            D._slab_pairs(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, kind, bpos, bpsi, bfirst, bspans,
+                          brows, nbr, nbr_count, wnbr, wnbr_count, out, D.first_at_or_after(cell, n, z0 * plane),
+                          D.first_at_or_after(cell, n, z1 * plane))
+
+
 def density(args) -> None:
     for label, sim in states(args.at, args.fountain):
         sim.update_neighbours()
@@ -96,7 +118,11 @@ def density(args) -> None:
         calls = 10 if n > 20000 else 200
         variants = {"2 threads, z slabs": call(D.SLABS_Z, g.reach, nl._starts, 2),
                     "2 threads, y slabs": call(D.SLABS_Y, 2 * g.reach, nl._starts, 2),
-                    "2 threads, runs": call(D.SLABS_RUNS, g.reach, nl._runs, 2)}
+                    "2 threads, runs": call(D.SLABS_RUNS, g.reach, nl._runs, 2),
+                    "2 threads, z slabs, dynamic": lambda: dynamic_z_slabs(
+                        a["position"], a["mass"], n, g.cell, g.span, g.dims, g.lo, g.cell_size, g.reach, sim.support,
+                        sim.kernel, w.position, w.psi, w.first, w.spans, w.rows, g.reach, nl.nbr, nl.count, nl.wall_nbr,
+                        nl.wall_count, out)}
         times = interleaved(variants, args.rounds, calls)
         numba.set_num_threads(1)
         times["1 thread, one slab"] = interleaved({"": call(D.SLABS_Z, int(g.dims[2]), nl._starts, 1)}, args.rounds,
@@ -154,6 +180,27 @@ def round_robin_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wn
     return total
 
 
+@njit(parallel=True, fastmath=FASTMATH)
+def dynamic_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up,
+                  wall_sum, wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass,
+                  scale, lift, vel, ksum, partial):
+    """``dfsph_sweep`` with a prange over each phase's slabs (contiguous blocks of them to each thread)."""
+    for phase in range(3):
+        for q in prange((slabs - phase + 2) // 3):
+            s = phase + 3 * q
+            part = 0.0
+            for r in range(first[s], first[s + 1]):
+                for i in range(starts[r], ends[r]):
+                    part += S._gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum,
+                                         wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight,
+                                         mass, inv_mass, scale, lift, vel, ksum)
+            partial[s] = part
+    total = 0.0
+    for s in range(slabs):
+        total += partial[s]
+    return total
+
+
 def slab_plan(sim, slab_of: np.ndarray, slabs: int):
     """A sweep plan (``sweep_plan``'s form) of the slabs ``slab_of`` gives each sorted particle."""
     n = sim.pool.n
@@ -198,6 +245,7 @@ def sweeps(args) -> None:
         calls = 10 if n > 20000 else 200
         variants = {"2 threads, the plan, bands": call(S.dfsph_sweep, chosen, 2),
                     "2 threads, the plan, dealt": call(round_robin_sweep, chosen, 2),
+                    "2 threads, the plan, dynamic": call(dynamic_sweep, chosen, 2),
                     "2 threads, z slabs, bands": call(S.dfsph_sweep, z_plan, 2),
                     "2 threads, y slabs, bands": call(S.dfsph_sweep, y_plan, 2),
                     "1 thread, the plan": call(S.dfsph_sweep, chosen, 1)}
