@@ -111,8 +111,9 @@ def _density_and_lists(pos, mass, n, cell, span, dims, lo, cell_size, reach, h, 
 
     SLABS_RUNS: ``starts`` holds 2 ``workers`` + 1 cuts of the sorted slots (``grid.balanced_runs``); worker w
     takes run 2 w, then, in the second phase, run 2 w + 1. The cuts fall where the particles do, not on
-    the layers, so each worker gets as many particles in each phase (the peer dam break's layers hold
-    up to a fifth of its water, so its best z slabs gave one worker 1.17 x its share).
+    the layers, so each worker gets as many particles in each phase (the peer dam break's layers are
+    uneven: the pass alone on its state at 0.5 s took 4.57-4.88 ms on z slabs, 3.92-4.02 in runs;
+    docs/speed.md, *Twenty-eighth session*).
     """
     self_w = kernel_w(0.0, h, kind)
     if n < LIGHT_PARALLEL_MIN:
