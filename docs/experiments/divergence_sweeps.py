@@ -5,16 +5,16 @@ settings), whole runs in this process, alternating (docs/speed.md, *Twenty-eight
 
 ``DFSPH._solve`` is replaced at run time so that, in a step whose constant-density solve sweeps, the
 divergence solve sweeps too (``_gauss_seidel`` with ``divergence``), at its least two sweeps or at one;
-the engine's solve (Jacobi iterations) in turn. Prints seconds per simulated second, steps, mean
-iterations (constant density + divergence), mean compression and the main stages in ms a step.
+the engine's solve (Jacobi iterations) in turn. Prints what ``overrides_ab.py`` prints of a run: seconds
+per simulated second, steps, mean iterations (constant density + divergence), mean and worst compression
+and the stages in ms a step.
 """
 from __future__ import annotations
 
 import argparse
-import time
 
 import numba
-import numpy as np
+import overrides_ab
 from states import peer
 
 from fountain_sim.sph.solvers import dfsph as S
@@ -37,23 +37,10 @@ def solve(self, vel, dt, divergence, warm, tolerance, dt_last):
 
 
 def run(mode, seconds: float) -> str:
+    """``overrides_ab.run``'s whole run of the peer second with the divergence solve as ``mode`` says."""
     MODE[0] = mode
-    sim = peer()
-    stages, iterations, divergence, compression, steps = {}, [], [], [], 0
-    t0 = time.perf_counter()
-    while sim.time < seconds:
-        sim.step()
-        steps += 1
-        iterations.append(sim.solver.iterations)
-        divergence.append(sim.solver.divergence_iterations)
-        compression.append(sim.stats()["density_error_mean"])
-        for k, t in sim.stage_s.items():
-            stages[k] = stages.get(k, 0.0) + t
-    wall = time.perf_counter() - t0
     name = "Jacobi (the engine)" if mode is None else f"sweeps, at least {mode}"
-    return (f"{name}: {wall / sim.time:.2f} s per simulated s, {steps} steps, iterations {np.mean(iterations):.2f} + "
-            f"{np.mean(divergence):.2f}, compression {100 * np.mean(compression):.4f} %; ms a step: "
-            + " ".join(f"{k} {1e3 * stages[k] / steps:.2f}" for k in ("density", "pairs", "divergence", "pressure")))
+    return name + overrides_ab.run({}, seconds).removeprefix("{}")
 
 
 def main() -> None:

@@ -159,6 +159,20 @@ def steps(args) -> None:
               f"over {len(spent[key])} steps")
 
 
+@njit(fastmath=FASTMATH, inline="always")
+def sweep_slab(s, starts, ends, first, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum,
+               wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass, scale, lift, vel,
+               ksum, partial):
+    """Slab s of a sweep, as ``dfsph_sweep`` sweeps it."""
+    part = 0.0
+    for r in range(first[s], first[s + 1]):
+        for i in range(starts[r], ends[r]):
+            part += S._gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum, wall_up_sum,
+                                 wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass, scale, lift,
+                                 vel, ksum)
+    partial[s] = part
+
+
 @njit(parallel=True, fastmath=FASTMATH)
 def round_robin_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up,
                       wall_sum, wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass,
@@ -167,17 +181,10 @@ def round_robin_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wn
     for phase in range(3):
         for w in prange(workers):
             for s in range(phase + 3 * w, slabs, 3 * workers):
-                part = 0.0
-                for r in range(first[s], first[s + 1]):
-                    for i in range(starts[r], ends[r]):
-                        part += S._gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum,
-                                             wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight,
-                                             mass, inv_mass, scale, lift, vel, ksum)
-                partial[s] = part
-    total = 0.0
-    for s in range(slabs):
-        total += partial[s]
-    return total
+                sweep_slab(s, starts, ends, first, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum,
+                           wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass, inv_mass,
+                           scale, lift, vel, ksum, partial)
+    return partial[:slabs].sum()
 
 
 @njit(parallel=True, fastmath=FASTMATH)
@@ -187,18 +194,10 @@ def dynamic_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wnbr_c
     """``dfsph_sweep`` with a prange over each phase's slabs (contiguous blocks of them to each thread)."""
     for phase in range(3):
         for q in prange((slabs - phase + 2) // 3):
-            s = phase + 3 * q
-            part = 0.0
-            for r in range(first[s], first[s + 1]):
-                for i in range(starts[r], ends[r]):
-                    part += S._gs_update(i, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up, wall_sum,
-                                         wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight,
-                                         mass, inv_mass, scale, lift, vel, ksum)
-            partial[s] = part
-    total = 0.0
-    for s in range(slabs):
-        total += partial[s]
-    return total
+            sweep_slab(phase + 3 * q, starts, ends, first, offset, nbr_count, wnbr_count, fluid, unit, wall, wall_up,
+                       wall_sum, wall_up_sum, wall_up_min, density, rho0, dt, divergence, factor, weight, mass,
+                       inv_mass, scale, lift, vel, ksum, partial)
+    return partial[:slabs].sum()
 
 
 def slab_plan(sim, slab_of: np.ndarray, slabs: int):
