@@ -270,21 +270,17 @@ def sweep_plan(cell, n, dims, thick, occupied, m, cell_start):
         in_z[c // plane // thick] += held
         in_y[(c // dims[0]) % dims[1] // thick] += held
     cost = np.zeros(2, dtype=np.int64)
-    load = np.zeros(PLAN_WORKERS, dtype=np.int64)
     for axis in range(2):
         counts = in_z if axis == SWEEP_Z else in_y
-        total = counts.sum()
-        for phase in range(3):  # each worker's band as sweep_bands cuts it
-            load[:] = 0
-            seen = 0
-            w = 0
-            for s in range(counts.size):
-                if s % 3 == phase:
-                    load[w] += counts[s]
-                seen += counts[s]
-                while w < PLAN_WORKERS - 1 and seen * PLAN_WORKERS >= (w + 1) * total:
-                    w += 1
-            cost[axis] += load.max()
+        band = _bands(counts, PLAN_WORKERS)  # each worker's band as sweep_bands cuts it
+        for phase in range(3):
+            most = 0
+            for w in range(PLAN_WORKERS):
+                load = 0
+                for s in range(band[w] + (phase - band[w]) % 3, band[w + 1], 3):
+                    load += counts[s]
+                most = max(most, load)
+            cost[axis] += most
     axis = SWEEP_Y if cost[SWEEP_Y] < cost[SWEEP_Z] else SWEEP_Z
     cuts = np.empty(3 * PLAN_WORKERS + 1, dtype=np.int64)
     critical = balanced_runs(cell, n, 3, PLAN_WORKERS, 2 * reach_cells(dims, thick), cuts)
@@ -416,28 +412,33 @@ def dfsph_sweep(starts, ends, first, slabs, workers, offset, nbr_count, wnbr_cou
 @njit(cache=True)
 def sweep_bands(starts, ends, first, slabs, workers):
     """The slabs each of ``workers`` threads sweeps: one band of adjacent slabs each, band[w]..band[w+1]-1,
-    of about equal particle counts, the same in every phase. A thread then sweeps one region of the
-    water in all three phases and the velocities it writes stay in its core's cache: dealing each phase's
-    slabs round the threads (every workers-th slab) moved them between the cores from phase to phase,
-    and the peer dam break's sweep at 0.5 s took 1.44-1.56 ms at 2 threads against 1.31-1.34 in bands
-    (2.2-2.4 at 1 thread; docs/speed.md, *Twenty-eighth session*)."""
-    count = 0
-    for r in range(first[slabs]):
-        count += ends[r] - starts[r]
-    band = np.empty(workers + 1, dtype=np.int64)
-    band[0] = 0
-    band[workers] = slabs
-    seen = 0
-    w = 1
+    of about equal particle counts (``_bands``), the same in every phase. A thread then sweeps one region
+    of the water in all three phases and the velocities it writes stay in its core's cache: dealing each
+    phase's slabs round the threads (every workers-th slab) moved them between the cores from phase to
+    phase, and the peer dam break's sweep at 0.5 s took 1.44-1.56 ms at 2 threads against 1.31-1.34 in
+    bands (2.2-2.4 at 1 thread; docs/speed.md, *Twenty-eighth session*)."""
+    sizes = np.zeros(slabs, dtype=np.int64)
     for s in range(slabs):
         for r in range(first[s], first[s + 1]):
-            seen += ends[r] - starts[r]
-        while w < workers and seen * workers >= w * count:
+            sizes[s] += ends[r] - starts[r]
+    return _bands(sizes, workers)
+
+
+@njit(cache=True)
+def _bands(sizes, workers):
+    """Cut slabs of the given particle counts into ``workers`` bands of adjacent slabs, band[w]..band[w+1]-1:
+    band w ends after the first slab at which the slabs so far hold (w + 1) / workers of the particles."""
+    total = sizes.sum()
+    band = np.empty(workers + 1, dtype=np.int64)
+    band[0] = 0
+    seen = 0
+    w = 1
+    for s in range(sizes.size):
+        seen += sizes[s]
+        while w < workers and seen * workers >= w * total:
             band[w] = s + 1
             w += 1
-    while w < workers:
-        band[w] = slabs
-        w += 1
+    band[w:] = sizes.size
     return band
 
 
