@@ -9,7 +9,11 @@ the DFSPH fountain with closing speeds and prints the step's mean wall time, the
 calls, the rest (Python, numpy, the wrappers), and each compiled function's time and calls a step.
 ``--particles K`` keeps K of the fountain's basin particles with the emitter off and lets steps of any
 size use every thread (``simulation.TBB_PARALLEL_MIN`` set to 0): the fixed part of a step. 0: the
-fountain after one lifetime (``states.fountain``).
+fountain after one lifetime (``states.fountain``). ``--peer SECONDS``: the peer dam break after that
+many simulated seconds instead (``states.peer_at``; twenty-eighth session: each call at 1 and at 2
+threads, ``--steps 40``).
+
+    python docs/experiments/compiled_calls.py --threads 1 --peer 0.4 --steps 40
 """
 from __future__ import annotations
 
@@ -52,11 +56,16 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--particles", type=int, default=0)
     ap.add_argument("--steps", type=int, default=600)
+    ap.add_argument("--peer", type=float, default=None, help="the peer dam break after this many seconds")
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
     spent, calls = {}, {}
     wrap(spent, calls)
-    if args.particles:
+    if args.peer is not None:
+        import states
+
+        sim = states.peer_at(args.peer)
+    elif args.particles:
         import fountain_sim.sph.simulation as simulation
         from fountain_sim.bench.realtime import fountain_with
         from fountain_sim.sph import Scene, Simulation
@@ -79,7 +88,7 @@ def main() -> None:
         sim.step()
     total = 1e6 * (time.perf_counter() - t0) / args.steps
     compiled = 1e6 * sum(spent.values()) / args.steps
-    print(f"the fountain, {sim.pool.n} particles, {args.threads} threads: {total:.0f} us a step, compiled calls "
+    print(f"{'the peer dam break' if args.peer is not None else 'the fountain'}, {sim.pool.n} particles, {args.threads} threads: {total:.0f} us a step, compiled calls "
           f"{compiled:.0f} us ({sum(calls.values()) / args.steps:.0f} a step), the rest {total - compiled:.0f} us")
     for key in sorted(spent, key=lambda k: -spent[k]):
         print(f"  {1e6 * spent[key] / args.steps:8.1f} us  {calls[key] / args.steps:5.2f} a step  {key}")
